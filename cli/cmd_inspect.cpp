@@ -1,0 +1,27 @@
+#include <iostream>
+#include <memory>
+
+#include "cli/commands.h"
+#include "importer/inspect.h"
+
+namespace loopvla::cli {
+
+Command add_inspect(CLI::App& app) {
+  struct Args {
+    std::string path;
+    bool json = false;
+    bool check_values = false;
+  };
+  auto args = std::make_shared<Args>();
+  CLI::App* sub = app.add_subcommand("inspect", "Show what a checkpoint directory or safetensors file holds");
+  sub->add_option("PATH", args->path, "HF checkpoint directory or .safetensors file")->required();
+  sub->add_flag("--json", args->json, "Print the report as JSON");
+  sub->add_flag("--check-values", args->check_values, "Scan every tensor for NaN and infinity");
+  return [args] {
+    const auto report = inspect_path(args->path, InspectOptions{args->check_values});
+    std::cout << (args->json ? report.dump(2) + "\n" : render_inspect_text(report));
+    return 0;
+  };
+}
+
+}  // namespace loopvla::cli

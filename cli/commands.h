@@ -1,0 +1,15 @@
+// Each subcommand registers its options on the app and returns the function that runs it.
+#pragma once
+
+#include <functional>
+
+#include <CLI/CLI.hpp>
+
+namespace loopvla::cli {
+
+using Command = std::function<int()>;
+
+Command add_inspect(CLI::App& app);
+Command add_synth(CLI::App& app);
+
+}  // namespace loopvla::cli

@@ -1,0 +1,160 @@
+#include "importer/inspect.h"
+
+#include <filesystem>
+#include <map>
+#include <sstream>
+
+#include "importer/checkpoint.h"
+#include "runtime/error.h"
+
+namespace loopvla {
+namespace {
+
+using ojson = nlohmann::ordered_json;
+
+ojson dtype_summary(const TensorStore& store) {
+  std::map<std::string, std::pair<int64_t, uint64_t>> by_dtype;  // tensors, bytes
+  for (const auto& [name, ref] : store.tensors()) {
+    auto& entry = by_dtype[std::string(dtype_name(ref.info->dtype))];
+    entry.first += 1;
+    entry.second += ref.info->byte_size();
+  }
+  ojson out = ojson::object();
+  for (const auto& [dtype, counts] : by_dtype) out[dtype] = {{"tensors", counts.first}, {"bytes", counts.second}};
+  return out;
+}
+
+ojson config_summary(const ModelConfig& model) {
+  const DecoderConfig& c = model.decoder;
+  ojson rope = {{"theta", c.rope.theta}, {"type", c.rope.type}};
+  if (c.rope.type != "default") rope["factor"] = c.rope.factor;
+  if (!c.rope.mrope_section.empty()) {
+    rope["mrope_section"] = c.rope.mrope_section;
+    rope["mrope_interleaved"] = c.rope.mrope_interleaved;
+  }
+  ojson out = {{"hidden_size", c.hidden_size},     {"layers", c.num_layers},
+               {"heads", c.num_heads},             {"kv_heads", c.num_kv_heads},
+               {"head_dim", c.head_dim},           {"intermediate_size", c.intermediate_size},
+               {"vocab_size", c.vocab_size},       {"max_positions", c.max_positions},
+               {"rms_norm_eps", c.rms_norm_eps},   {"rope", rope},
+               {"activation", activation_name(c.activation)},
+               {"qkv_bias", c.qkv_bias},           {"o_bias", c.o_bias},
+               {"mlp_bias", c.mlp_bias},           {"qk_norm", c.qk_norm}};
+  if (model.vision) {
+    out["vision"] = {{"depth", model.vision->depth}, {"hidden_size", model.vision->hidden_size},
+                     {"out_hidden_size", model.vision->out_hidden_size}, {"patch_size", model.vision->patch_size},
+                     {"spatial_merge_size", model.vision->spatial_merge_size}};
+  }
+  return out;
+}
+
+ojson inspect_checkpoint(const std::string& dir, const InspectOptions& options) {
+  const DecoderCheckpoint ckpt = open_hf_checkpoint(dir);
+  if (options.check_values) check_tensor_values(ckpt.store);
+  const DecoderConfig& c = ckpt.config.decoder;
+
+  std::vector<int64_t> by_group(static_cast<size_t>(TensorGroup::kCount), 0);
+  for (const TensorSpec& spec : ckpt.table) {
+    if (ckpt.weights.count(spec.name) == 0) continue;
+    int64_t n = 1;
+    for (int64_t d : spec.shape) n *= d;
+    by_group[static_cast<size_t>(spec.group)] += n;
+  }
+  for (const auto& name : ckpt.vision_tensors) {
+    by_group[static_cast<size_t>(TensorGroup::kVision)] += ckpt.store.find(name)->info->element_count();
+  }
+  ojson params = ojson::object();
+  int64_t total = 0;
+  for (size_t g = 0; g < by_group.size(); ++g) {
+    params[kTensorGroupNames[g]] = by_group[g];
+    total += by_group[g];
+  }
+  params["decoder"] = total - by_group[static_cast<size_t>(TensorGroup::kVision)];
+  params["total"] = total;
+
+  std::string tying = "untied";
+  if (c.tie_word_embeddings) tying = ckpt.lm_head_stored ? "tied (lm_head stored, identical to the embedding)" : "tied (lm_head absent)";
+  return {{"path", dir},
+          {"kind", "hf_checkpoint"},
+          {"architecture", architecture_name(c.architecture)},
+          {"model_type", c.model_type},
+          {"config", config_summary(ckpt.config)},
+          {"parameters", params},
+          {"dtypes", dtype_summary(ckpt.store)},
+          {"files", ckpt.store.files().size()},
+          {"bytes_on_disk", ckpt.store.bytes_on_disk()},
+          {"tensors", ckpt.store.tensors().size()},
+          {"tying", tying},
+          {"values_checked", options.check_values},
+          {"notes", ckpt.notes}};
+}
+
+ojson inspect_file(const std::string& path, const InspectOptions& options) {
+  const TensorStore store = TensorStore::open_file(path);
+  if (options.check_values) check_tensor_values(store);
+  int64_t params = 0;
+  for (const auto& [name, ref] : store.tensors()) params += ref.info->element_count();
+  ojson metadata = ojson::object();
+  for (const auto& [key, value] : store.files().front()->metadata()) {
+    metadata[key] = value.size() <= 200 ? value : value.substr(0, 200) + "... (" + std::to_string(value.size()) + " bytes)";
+  }
+  return {{"path", path},
+          {"kind", "safetensors"},
+          {"tensors", store.tensors().size()},
+          {"parameters", {{"total", params}}},
+          {"dtypes", dtype_summary(store)},
+          {"bytes_on_disk", store.bytes_on_disk()},
+          {"metadata", metadata},
+          {"values_checked", options.check_values},
+          {"notes", ojson::array()}};
+}
+
+std::string human_count(int64_t n) {
+  std::ostringstream s;
+  s.precision(3);
+  if (n >= 1'000'000'000) s << static_cast<double>(n) / 1e9 << "B";
+  else if (n >= 1'000'000) s << static_cast<double>(n) / 1e6 << "M";
+  else if (n >= 10'000) s << static_cast<double>(n) / 1e3 << "K";
+  else s << n;
+  return s.str();
+}
+
+}  // namespace
+
+ojson inspect_path(const std::string& path, const InspectOptions& options) {
+  if (std::filesystem::is_directory(path)) return inspect_checkpoint(path, options);
+  if (!std::filesystem::exists(path)) throw InputError(path + ": no such file or directory");
+  return inspect_file(path, options);
+}
+
+std::string render_inspect_text(const ojson& r) {
+  std::ostringstream out;
+  out << r["path"].get<std::string>() << "\n";
+  if (r["kind"] == "hf_checkpoint") {
+    const ojson& c = r["config"];
+    out << "  architecture   " << r["architecture"].get<std::string>() << " (" << r["model_type"].get<std::string>() << ")\n"
+        << "  layers         " << c["layers"] << "  hidden " << c["hidden_size"] << "  heads " << c["heads"] << " / kv "
+        << c["kv_heads"] << "  head_dim " << c["head_dim"] << "  ffn " << c["intermediate_size"] << "  vocab "
+        << c["vocab_size"] << "\n"
+        << "  rope           " << c["rope"].dump() << "\n"
+        << "  features       activation " << c["activation"].get<std::string>() << ", qk_norm " << c["qk_norm"]
+        << ", qkv_bias " << c["qkv_bias"] << ", o_bias " << c["o_bias"] << ", mlp_bias " << c["mlp_bias"] << "\n"
+        << "  embeddings     " << r["tying"].get<std::string>() << "\n";
+    if (c.contains("vision")) out << "  vision         " << c["vision"].dump() << "\n";
+  }
+  out << "  tensors        " << r["tensors"] << " in " << (r.contains("files") ? r["files"].get<int64_t>() : 1)
+      << " file(s), " << r["bytes_on_disk"] << " bytes on disk\n";
+  out << "  parameters    ";
+  for (const auto& [group, count] : r["parameters"].items()) out << " " << group << " " << human_count(count.get<int64_t>());
+  out << "\n  dtypes        ";
+  for (const auto& [dtype, d] : r["dtypes"].items()) out << " " << dtype << " (" << d["tensors"] << " tensors, " << d["bytes"] << " bytes)";
+  out << "\n";
+  if (r.contains("metadata")) {
+    for (const auto& [key, value] : r["metadata"].items()) out << "  metadata       " << key << " = " << value.get<std::string>() << "\n";
+  }
+  out << "  values         " << (r["values_checked"].get<bool>() ? "checked: all finite" : "not checked (--check-values)") << "\n";
+  for (const auto& note : r["notes"]) out << "  note: " << note.get<std::string>() << "\n";
+  return out.str();
+}
+
+}  // namespace loopvla

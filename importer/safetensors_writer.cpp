@@ -1,0 +1,64 @@
+#include "importer/safetensors_writer.h"
+
+#include <algorithm>
+
+#include <nlohmann/json.hpp>
+
+#include "importer/atomic_file.h"
+#include "runtime/error.h"
+
+namespace loopvla {
+namespace {
+
+uint64_t byte_size_of(const TensorToWrite& t) {
+  uint64_t n = dtype_size(t.dtype);
+  for (int64_t d : t.shape) n *= static_cast<uint64_t>(d);
+  return n;
+}
+
+}  // namespace
+
+TensorToWrite tensor_from_bytes(std::string name, DType dtype, std::vector<int64_t> shape,
+                                std::span<const std::byte> bytes) {
+  return TensorToWrite{std::move(name), dtype, std::move(shape), [bytes](const ByteSink& sink) { sink(bytes); }};
+}
+
+std::string safetensors_header_text(const std::vector<TensorToWrite>& sorted,
+                                    const std::map<std::string, std::string>& metadata) {
+  nlohmann::ordered_json header = nlohmann::ordered_json::object();
+  if (!metadata.empty()) header["__metadata__"] = metadata;
+  uint64_t offset = 0;
+  for (const auto& t : sorted) {
+    const uint64_t end = offset + byte_size_of(t);
+    header[t.name] = {{"dtype", dtype_name(t.dtype)}, {"shape", t.shape}, {"data_offsets", {offset, end}}};
+    offset = end;
+  }
+  std::string text = header.dump();
+  text.append((8 - text.size() % 8) % 8, ' ');
+  return text;
+}
+
+void write_safetensors(const std::string& path, std::vector<TensorToWrite> tensors,
+                       const std::map<std::string, std::string>& metadata) {
+  std::sort(tensors.begin(), tensors.end(), [](const auto& a, const auto& b) { return a.name < b.name; });
+  for (size_t i = 1; i < tensors.size(); ++i) {
+    if (tensors[i].name == tensors[i - 1].name) throw InputError(path + ": tensor '" + tensors[i].name + "' written twice");
+  }
+  const std::string header = safetensors_header_text(tensors, metadata);
+  AtomicFile out(path);
+  std::byte length[8];
+  for (int i = 0; i < 8; ++i) length[i] = static_cast<std::byte>((header.size() >> (8 * i)) & 0xff);
+  out.write(std::span<const std::byte>(length, 8));
+  out.write(header);
+  for (const auto& t : tensors) {
+    const uint64_t expected = byte_size_of(t);
+    const uint64_t before = out.bytes_written();
+    t.produce([&](std::span<const std::byte> chunk) { out.write(chunk); });
+    if (out.bytes_written() - before != expected) {
+      throw std::logic_error("write_safetensors: producer of '" + t.name + "' emitted the wrong byte count");
+    }
+  }
+  out.commit();
+}
+
+}  // namespace loopvla

@@ -1,0 +1,37 @@
+// Safetensors writing: tensors sorted by name, header padded to 8 bytes with spaces, metadata,
+// written through an AtomicFile. Tensor data is streamed from producers, so a multi-gigabyte
+// checkpoint never has to sit in memory.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "runtime/dtype.h"
+
+namespace loopvla {
+
+// Receives a tensor's bytes in order, in chunks of any size.
+using ByteSink = std::function<void(std::span<const std::byte>)>;
+
+struct TensorToWrite {
+  std::string name;
+  DType dtype = DType::kF32;
+  std::vector<int64_t> shape;
+  std::function<void(const ByteSink&)> produce;  // must emit exactly product(shape) * dtype_size bytes
+};
+
+// A tensor whose bytes already exist (in a mapped file or a vector that outlives the write).
+TensorToWrite tensor_from_bytes(std::string name, DType dtype, std::vector<int64_t> shape, std::span<const std::byte> bytes);
+
+// Builds the header text (JSON padded with spaces to a multiple of 8) for the given tensors,
+// which must already be sorted by name.
+std::string safetensors_header_text(const std::vector<TensorToWrite>& sorted,
+                                    const std::map<std::string, std::string>& metadata);
+
+void write_safetensors(const std::string& path, std::vector<TensorToWrite> tensors,
+                       const std::map<std::string, std::string>& metadata = {});
+
+}  // namespace loopvla

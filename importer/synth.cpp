@@ -1,0 +1,156 @@
+#include "importer/synth.h"
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <vector>
+
+#include "importer/atomic_file.h"
+#include "importer/safetensors_writer.h"
+#include "importer/tensor_table.h"
+#include "runtime/error.h"
+#include "runtime/random.h"
+
+namespace loopvla {
+namespace {
+
+DecoderConfig base_decoder(Architecture arch) {
+  DecoderConfig c;
+  c.architecture = arch;
+  c.qk_norm = arch == Architecture::kQwen3 || arch == Architecture::kQwen3VL;
+  c.qkv_bias = arch == Architecture::kQwen2;
+  c.model_type = arch == Architecture::kQwen3 ? "qwen3" : arch == Architecture::kQwen2 ? "qwen2"
+               : arch == Architecture::kLlama ? "llama" : "qwen3_vl_text";
+  return c;
+}
+
+Architecture parse_arch_flag(const std::string& arch) {
+  if (arch == "qwen3") return Architecture::kQwen3;
+  if (arch == "qwen2") return Architecture::kQwen2;
+  if (arch == "llama") return Architecture::kLlama;
+  if (arch == "qwen3-vl") return Architecture::kQwen3VL;
+  throw InputError("--arch '" + arch + "' is not one of qwen3, qwen2, llama, qwen3-vl");
+}
+
+// Qwen3-VL-2B-Instruct's vision tower settings, kept in config.json for later stages.
+nlohmann::json qwen3_vl_2b_vision() {
+  return {{"model_type", "qwen3_vl"}, {"depth", 24}, {"hidden_size", 1024}, {"intermediate_size", 4096},
+          {"num_heads", 16}, {"out_hidden_size", 2048}, {"patch_size", 16}, {"spatial_merge_size", 2},
+          {"temporal_patch_size", 2}, {"in_channels", 3}, {"deepstack_visual_indexes", {5, 11, 17}}};
+}
+
+void apply_mrope_defaults(ModelConfig& model) {
+  DecoderConfig& c = model.decoder;
+  const int64_t pairs = c.head_dim / 2;
+  // Same proportions as Qwen3-VL's [24, 20, 20] of 64 pairs.
+  const int64_t h = pairs * 20 / 64;
+  c.rope.mrope_section = {pairs - 2 * h, h, h};
+  c.rope.mrope_interleaved = true;
+  model.image_token_id = c.vocab_size - 3;
+  model.video_token_id = c.vocab_size - 2;
+  model.vision_start_token_id = c.vocab_size - 4;
+}
+
+// Scale of a tensor's values: linear weights ~ 1/sqrt(fan_in) keep activations O(1) through the
+// stack; norms sit near 1 so per-channel scaling is exercised; biases and embeddings are O(0.1-1).
+struct ValueScale {
+  float center;
+  float half_width;
+};
+
+ValueScale value_scale(const TensorSpec& spec) {
+  const std::string& n = spec.name;
+  if (n.find("norm") != std::string::npos) return {1.0f, 0.2f};
+  if (n.size() > 5 && n.compare(n.size() - 5, 5, ".bias") == 0) return {0.0f, 0.2f};
+  if (spec.group == TensorGroup::kEmbedding) return {0.0f, 1.0f};
+  const float fan_in = static_cast<float>(spec.shape.back());
+  return {0.0f, std::sqrt(3.0f / fan_in)};
+}
+
+void produce_random(const TensorSpec& spec, DType dtype, uint64_t seed, const ByteSink& sink) {
+  SplitMix64 rng(seed ^ stable_hash(spec.name));
+  const ValueScale scale = value_scale(spec);
+  int64_t remaining = 1;
+  for (int64_t d : spec.shape) remaining *= d;
+  constexpr int64_t kChunk = 1 << 20;
+  std::vector<std::byte> buffer(static_cast<size_t>(std::min(remaining, kChunk)) * dtype_size(dtype));
+  while (remaining > 0) {
+    const int64_t n = std::min(remaining, kChunk);
+    for (int64_t i = 0; i < n; ++i) {
+      const float v = scale.center + scale.half_width * rng.uniform_pm1();
+      std::byte* dst = buffer.data() + static_cast<size_t>(i) * dtype_size(dtype);
+      if (dtype == DType::kF32) {
+        std::memcpy(dst, &v, 4);
+      } else {
+        const uint16_t bits = dtype == DType::kBF16 ? f32_to_bf16(v) : f32_to_f16(v);
+        std::memcpy(dst, &bits, 2);
+      }
+    }
+    sink(std::span<const std::byte>(buffer.data(), static_cast<size_t>(n) * dtype_size(dtype)));
+    remaining -= n;
+  }
+}
+
+}  // namespace
+
+ModelConfig synth_preset_config(const std::string& preset, const std::string& arch) {
+  ModelConfig model;
+  Architecture architecture = Architecture::kQwen3;
+  if (preset == "qwen3-vl-2b") architecture = Architecture::kQwen3VL;
+  else if (preset != "tiny" && preset != "small") throw InputError("--preset '" + preset + "' is not one of tiny, small, qwen3-vl-2b");
+  if (!arch.empty()) architecture = parse_arch_flag(arch);
+
+  DecoderConfig& c = model.decoder = base_decoder(architecture);
+  if (preset == "tiny") {
+    c.hidden_size = 64; c.num_layers = 4; c.num_heads = 4; c.num_kv_heads = 2; c.head_dim = 16;
+    c.intermediate_size = 128; c.vocab_size = 256; c.max_positions = 1024;
+  } else if (preset == "small") {
+    c.hidden_size = 256; c.num_layers = 8; c.num_heads = 8; c.num_kv_heads = 2; c.head_dim = 64;
+    c.intermediate_size = 768; c.vocab_size = 1024; c.max_positions = 4096;
+  } else {
+    c.hidden_size = 2048; c.num_layers = 28; c.num_heads = 16; c.num_kv_heads = 8; c.head_dim = 128;
+    c.intermediate_size = 6144; c.vocab_size = 151936; c.max_positions = 262144;
+  }
+  c.rms_norm_eps = 1e-6;
+  c.rope.theta = preset == "qwen3-vl-2b" ? 5e6 : 1e6;
+  c.tie_word_embeddings = architecture != Architecture::kQwen2;
+  if (architecture == Architecture::kQwen3VL) {
+    if (preset == "qwen3-vl-2b") {
+      c.rope.mrope_section = {24, 20, 20};
+      c.rope.mrope_interleaved = true;
+      model.image_token_id = 151655;
+      model.video_token_id = 151656;
+      model.vision_start_token_id = 151652;
+    } else {
+      apply_mrope_defaults(model);
+    }
+    VisionConfig vision;
+    vision.raw = qwen3_vl_2b_vision();
+    vision.raw["out_hidden_size"] = c.hidden_size;
+    model.vision = vision;
+  }
+  return model;
+}
+
+void write_synthetic_checkpoint(const ModelConfig& config, const SynthOptions& options, const std::string& directory) {
+  if (options.dtype != DType::kBF16 && options.dtype != DType::kF16 && options.dtype != DType::kF32) {
+    throw InputError("--dtype must be bf16, f16 or f32");
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(directory, ec);
+  if (ec) throw InputError(directory + ": cannot create directory: " + ec.message());
+
+  std::vector<TensorToWrite> tensors;
+  for (const TensorSpec& spec : decoder_tensor_table(config.decoder)) {
+    if (!spec.required) continue;  // tied lm_head is not stored
+    tensors.push_back({spec.hf_name, options.dtype, spec.shape, [spec, options](const ByteSink& sink) {
+                         produce_random(spec, options.dtype, options.seed, sink);
+                       }});
+  }
+  // Weights first, config last: a directory with a config.json is a complete checkpoint.
+  write_safetensors((std::filesystem::path(directory) / "model.safetensors").string(), std::move(tensors),
+                    {{"format", "pt"}, {"loopvla.synth", "seed=" + std::to_string(options.seed)}});
+  write_text_file((std::filesystem::path(directory) / "config.json").string(), to_hf_config(config).dump(1) + "\n");
+}
+
+}  // namespace loopvla

@@ -1,0 +1,98 @@
+#include "importer/tensor_store.h"
+
+#include <filesystem>
+#include <set>
+
+#include "importer/json_file.h"
+#include "runtime/error.h"
+
+namespace loopvla {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Shard names come from an untrusted file: only plain file names inside the checkpoint directory.
+void check_shard_name(const std::string& index_path, const std::string& tensor, const std::string& shard) {
+  const fs::path p(shard);
+  if (shard.empty() || p.has_parent_path() || p.is_absolute() || shard == "." || shard == "..") {
+    throw InputError(index_path + ": tensor '" + tensor + "' maps to '" + shard + "', which is not a file name in the checkpoint directory");
+  }
+}
+
+}  // namespace
+
+TensorStore TensorStore::open_file(const std::string& path) {
+  TensorStore store;
+  store.files_.push_back(std::make_unique<SafetensorsFile>(path));
+  const SafetensorsFile* file = store.files_.back().get();
+  for (const auto& info : file->tensors()) store.tensors_.emplace(info.name, TensorRef{file, &info});
+  return store;
+}
+
+TensorStore TensorStore::open_index(const std::string& index_path) {
+  const nlohmann::json index = read_json_file(index_path);
+  if (!index.is_object() || !index.contains("weight_map") || !index["weight_map"].is_object()) {
+    throw InputError(index_path + ": missing object 'weight_map'");
+  }
+  std::map<std::string, std::string> shard_of;  // tensor -> shard file name
+  std::set<std::string> shard_names;
+  for (const auto& [tensor, shard] : index["weight_map"].items()) {
+    if (!shard.is_string()) throw InputError(index_path + ": weight_map entry for '" + tensor + "' is not a string");
+    check_shard_name(index_path, tensor, shard.get<std::string>());
+    shard_of[tensor] = shard.get<std::string>();
+    shard_names.insert(shard.get<std::string>());
+  }
+
+  const fs::path dir = fs::path(index_path).parent_path();
+  TensorStore store;
+  for (const auto& shard : shard_names) {
+    store.files_.push_back(std::make_unique<SafetensorsFile>((dir / shard).string()));
+    const SafetensorsFile* file = store.files_.back().get();
+    for (const auto& info : file->tensors()) {
+      const auto mapped = shard_of.find(info.name);
+      if (mapped == shard_of.end()) {
+        throw InputError(file->path() + ": tensor '" + info.name + "' is not listed in " + index_path);
+      }
+      if (store.tensors_.count(info.name) != 0) {
+        throw InputError(file->path() + ": tensor '" + info.name + "' is also in " + store.tensors_[info.name].file->path());
+      }
+      if (mapped->second != shard) {
+        throw InputError(file->path() + ": tensor '" + info.name + "' is mapped to " + mapped->second + " in the index");
+      }
+      store.tensors_.emplace(info.name, TensorRef{file, &info});
+    }
+  }
+  for (const auto& [tensor, shard] : shard_of) {
+    if (store.tensors_.count(tensor) == 0) {
+      throw InputError(index_path + ": tensor '" + tensor + "' is mapped to " + shard + " but that shard does not hold it");
+    }
+  }
+  for (const auto& entry : fs::directory_iterator(dir.empty() ? fs::path(".") : dir)) {
+    const std::string name = entry.path().filename().string();
+    if (entry.path().extension() == ".safetensors" && shard_names.count(name) == 0) {
+      store.notes_.push_back("shard-like file " + name + " is not referenced by the index and was ignored");
+    }
+  }
+  return store;
+}
+
+TensorStore TensorStore::open_directory(const std::string& dir) {
+  const fs::path index = fs::path(dir) / "model.safetensors.index.json";
+  if (fs::exists(index)) return open_index(index.string());
+  const fs::path single = fs::path(dir) / "model.safetensors";
+  if (fs::exists(single)) return open_file(single.string());
+  throw InputError(dir + ": neither model.safetensors nor model.safetensors.index.json is present");
+}
+
+const TensorRef* TensorStore::find(const std::string& name) const {
+  const auto it = tensors_.find(name);
+  return it == tensors_.end() ? nullptr : &it->second;
+}
+
+uint64_t TensorStore::bytes_on_disk() const {
+  uint64_t total = 0;
+  for (const auto& f : files_) total += f->file_size();
+  return total;
+}
+
+}  // namespace loopvla

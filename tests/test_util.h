@@ -1,0 +1,37 @@
+// Helpers shared by the tests: scratch directories, raw file bytes, running the CLI.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace loopvla::test {
+
+// A fresh directory under the system temp dir, removed when the object goes away.
+class ScratchDir {
+ public:
+  ScratchDir();
+  ~ScratchDir();
+  const std::string& path() const { return path_; }
+  std::string file(const std::string& name) const { return path_ + "/" + name; }
+
+ private:
+  std::string path_;
+};
+
+std::string data_path(const std::string& relative);  // under tests/data
+void write_bytes(const std::string& path, const std::vector<uint8_t>& bytes);
+std::vector<uint8_t> read_bytes(const std::string& path);
+
+// A safetensors image: 8-byte length of `header` (as given, no padding), the header, then
+// `data_bytes` bytes of filler.
+std::vector<uint8_t> safetensors_image(const std::string& header, size_t data_bytes);
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr together
+};
+// Runs the loopvla binary with `arguments` (a shell-quoted string).
+CommandResult run_cli(const std::string& arguments);
+
+}  // namespace loopvla::test
