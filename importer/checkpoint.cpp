@@ -94,6 +94,7 @@ DecoderCheckpoint open_hf_checkpoint(const std::string& directory) {
 
 void check_tensor_values(const TensorStore& store) {
   // Work items are slices of at most 64 MiB so one large embedding does not serialize the scan.
+  // Slices are read with pread rather than through the mapping (see MappedFile::stream).
   struct Slice {
     const TensorRef* ref;
     size_t first_element;
@@ -114,16 +115,25 @@ void check_tensor_values(const TensorStore& store) {
   size_t found_slice = SIZE_MAX;
   std::string found;
   auto worker = [&] {
+    std::vector<std::byte> buffer(size_t{1} << 20);  // a multiple of every element size
     for (size_t i = next++; i < slices.size(); i = next++) {
       const Slice& s = slices[i];
-      const size_t elem = dtype_size(s.ref->info->dtype);
-      const auto bytes = s.ref->bytes().subspan(s.first_element * elem, s.element_count * elem);
-      if (const auto bad = find_non_finite(s.ref->info->dtype, bytes)) {
+      const DType dtype = s.ref->info->dtype;
+      const size_t elem = dtype_size(dtype);
+      const uint64_t offset = s.ref->file->header().data_start + s.ref->info->begin + s.first_element * elem;
+      size_t chunk_first = s.first_element;
+      std::optional<size_t> bad;
+      s.ref->file->mapping().stream(offset, s.element_count * elem, buffer, [&](std::span<const std::byte> chunk) {
+        if (!bad) {
+          if (const auto at = find_non_finite(dtype, chunk)) bad = chunk_first + *at;
+        }
+        chunk_first += chunk.size() / elem;
+      });
+      if (bad) {
         std::lock_guard lock(found_mutex);
         if (i < found_slice) {
           found_slice = i;
-          found = s.ref->file->path() + ": tensor '" + s.ref->name() + "' holds a NaN or infinity at element " +
-                  std::to_string(s.first_element + *bad);
+          found = s.ref->file->path() + ": tensor '" + s.ref->name() + "' holds a NaN or infinity at element " + std::to_string(*bad);
         }
       }
     }

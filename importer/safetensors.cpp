@@ -48,7 +48,7 @@ json parse_header_json(std::string_view text, const std::string& label) {
   json parsed;
   try {
     parsed = json::parse(text.begin(), text.end(), callback);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for numbers like 4e44444
     if (too_deep != 0) fail(label, "header JSON nests deeper than a safetensors header can (depth " + std::to_string(too_deep) + ")");
     fail(label, std::string("header is not valid JSON: ") + e.what());
   }

@@ -29,24 +29,42 @@ Bits load(const std::byte* p) {
   return v;
 }
 
-// Scans blocks with a branch-free OR so the compiler can vectorize; only the block that holds a
-// non-finite value is searched element by element.
+// Replicates a lane value across a 64-bit word.
+template <typename Bits>
+constexpr uint64_t broadcast(Bits lane) {
+  uint64_t word = 0;
+  for (size_t i = 0; i < 8 / sizeof(Bits); ++i) word |= static_cast<uint64_t>(lane) << (8 * sizeof(Bits) * i);
+  return word;
+}
+
+// SWAR scan, several lanes per 64-bit word: y = (x & mask) ^ mask is zero exactly in lanes whose
+// exponent is all ones. Every mask leaves the lane's top (sign) bit clear, so y + 0x7f..f sets that
+// bit iff the lane is non-zero, without carrying into the next lane. Blocks are OR-reduced without
+// branches (vectorizes); only a block with a hit is searched element by element.
 template <typename Bits>
 std::optional<size_t> scan_exponent_all_ones(std::span<const std::byte> bytes, Bits exponent_mask) {
+  constexpr size_t kLanes = 8 / sizeof(Bits);
+  constexpr uint64_t kTop = broadcast<Bits>(static_cast<Bits>(Bits{1} << (8 * sizeof(Bits) - 1)));
+  const uint64_t mask = broadcast<Bits>(exponent_mask);
+  const uint64_t below_top = kTop - broadcast<Bits>(1) ;  // 0x7f..f in every lane
   const size_t count = bytes.size() / sizeof(Bits);
-  constexpr size_t kBlock = 4096;
-  for (size_t start = 0; start < count; start += kBlock) {
-    const size_t end = std::min(count, start + kBlock);
-    bool any = false;
-    for (size_t i = start; i < end; ++i) {
-      any |= (load<Bits>(bytes.data() + i * sizeof(Bits)) & exponent_mask) == exponent_mask;
+  const size_t words = count / kLanes;
+  constexpr size_t kBlockWords = 1024;
+  auto element_is_bad = [&](size_t i) { return (load<Bits>(bytes.data() + i * sizeof(Bits)) & exponent_mask) == exponent_mask; };
+  auto search = [&](size_t first, size_t last) -> std::optional<size_t> {
+    for (size_t i = first; i < last; ++i) if (element_is_bad(i)) return i;
+    return std::nullopt;
+  };
+  for (size_t w0 = 0; w0 < words; w0 += kBlockWords) {
+    const size_t w1 = std::min(words, w0 + kBlockWords);
+    uint64_t bad = 0;
+    for (size_t w = w0; w < w1; ++w) {
+      const uint64_t y = (load<uint64_t>(bytes.data() + 8 * w) & mask) ^ mask;
+      bad |= ~(y + below_top) & kTop;
     }
-    if (!any) continue;
-    for (size_t i = start; i < end; ++i) {
-      if ((load<Bits>(bytes.data() + i * sizeof(Bits)) & exponent_mask) == exponent_mask) return i;
-    }
+    if (bad != 0) return search(w0 * kLanes, w1 * kLanes);
   }
-  return std::nullopt;
+  return search(words * kLanes, count);
 }
 
 }  // namespace
@@ -150,7 +168,11 @@ void convert_to_f32(DType src_type, const std::byte* src, float* dst, size_t cou
 std::optional<size_t> find_non_finite(DType type, std::span<const std::byte> bytes) {
   switch (type) {
     case DType::kF32: return scan_exponent_all_ones<uint32_t>(bytes, 0x7f800000u);
-    case DType::kF64: return scan_exponent_all_ones<uint64_t>(bytes, 0x7ff0000000000000ull);
+    case DType::kF64:
+      for (size_t i = 0; i < bytes.size() / 8; ++i) {
+        if ((load<uint64_t>(bytes.data() + 8 * i) & 0x7ff0000000000000ull) == 0x7ff0000000000000ull) return i;
+      }
+      return std::nullopt;
     case DType::kF16: return scan_exponent_all_ones<uint16_t>(bytes, 0x7c00u);
     case DType::kBF16: return scan_exponent_all_ones<uint16_t>(bytes, 0x7f80u);
     case DType::kF8E5M2: return scan_exponent_all_ones<uint8_t>(bytes, 0x7cu);

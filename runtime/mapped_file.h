@@ -2,8 +2,11 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
+#include <functional>
 #include <span>
 #include <string>
+#include <vector>
 
 namespace loopvla {
 
@@ -20,10 +23,18 @@ class MappedFile {
   // Tells the kernel the whole file will be read front to back (read-ahead, early eviction).
   void advise_sequential() const;
 
+  // Reads bytes [offset, offset + size) with pread into `buffer` (its size is the chunk size) and
+  // hands each chunk to `consume`. For one pass over gigabytes this beats touching the mapping:
+  // every 4 KiB page mapped costs a page-table update, which on virtual machines costs more than
+  // the copy out of the page cache (measured 4x; see bench/inspect_check_values.sh).
+  void stream(uint64_t offset, uint64_t size, std::vector<std::byte>& buffer,
+              const std::function<void(std::span<const std::byte>)>& consume) const;
+
  private:
   std::string path_;
   const std::byte* data_ = nullptr;
   size_t size_ = 0;
+  int fd_ = -1;
 };
 
 }  // namespace loopvla

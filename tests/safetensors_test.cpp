@@ -49,6 +49,7 @@ std::vector<BadCase> bad_cases() {
       {"header not UTF-8", bad_utf8, "not valid UTF-8"},
       {"overlong UTF-8", overlong_utf8, "not valid UTF-8"},
       {"header not JSON", safetensors_image("{\"a\":", 0), "not valid JSON"},
+      {"number too large for a double (fuzzer find)", safetensors_image(R"({"a":4e44444})", 0), "not valid JSON"},
       {"header not an object", safetensors_image("[1,2]", 0), "header JSON is not an object"},
       {"trailing garbage after JSON", safetensors_image("{} x", 0), "not valid JSON"},
       {"metadata not an object", safetensors_image(R"({"__metadata__":[1]})", 0), "__metadata__ must be an object"},

@@ -1,0 +1,4 @@
+# libFuzzer targets (clang only): cmake -DCMAKE_CXX_COMPILER=clang++ -DLOOPVLA_FUZZ=ON
+add_executable(fuzz_safetensors fuzz_safetensors.cpp)
+target_link_libraries(fuzz_safetensors PRIVATE loopvla_importer)
+target_link_options(fuzz_safetensors PRIVATE -fsanitize=fuzzer)
