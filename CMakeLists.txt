@@ -19,6 +19,10 @@ option(LOOPVLA_TESTS "Build the test suite" ON)
 option(LOOPVLA_BENCH "Build the benchmarks" ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12 at -O3 reports -Wrestrict on std::string concatenation inside libstdc++ (GCC bug 105329).
+  add_compile_options(-Wno-restrict)
+endif()
 if(LOOPVLA_WERROR)
   add_compile_options(-Werror)
 endif()
@@ -38,7 +42,8 @@ find_package(CLI11 REQUIRED)
 
 # Folders depend one way: cli -> {codegen, passes, importer} -> graph -> runtime.
 add_subdirectory(runtime)
-# graph/ joins with the IR (issue 3)
+add_subdirectory(graph)
+add_subdirectory(passes)
 add_subdirectory(importer)
 add_subdirectory(cli)
 

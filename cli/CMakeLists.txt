@@ -1,6 +1,7 @@
 add_executable(loopvla
   main.cpp
   cmd_inspect.cpp
+  cmd_run.cpp
   cmd_synth.cpp
 )
-target_link_libraries(loopvla PRIVATE loopvla_importer CLI11::CLI11)
+target_link_libraries(loopvla PRIVATE loopvla_importer loopvla_passes loopvla_interpreter CLI11::CLI11)

@@ -11,5 +11,7 @@ using Command = std::function<int()>;
 
 Command add_inspect(CLI::App& app);
 Command add_synth(CLI::App& app);
+Command add_run(CLI::App& app);
+Command add_print(CLI::App& app);
 
 }  // namespace loopvla::cli

@@ -17,6 +17,8 @@ int main(int argc, char** argv) {
   };
   add(loopvla::cli::add_inspect);
   add(loopvla::cli::add_synth);
+  add(loopvla::cli::add_run);
+  add(loopvla::cli::add_print);
 
   try {
     app.parse(argc, argv);

@@ -1,0 +1,119 @@
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "cli/commands.h"
+#include "graph/text_format.h"
+#include "importer/model_loader.h"
+#include "passes/pass_manager.h"
+#include "importer/tensor_io.h"
+#include "runtime/error.h"
+#include "runtime/interpreter/interpreter.h"
+
+namespace loopvla::cli {
+namespace {
+
+std::vector<int64_t> parse_token_list(const std::string& text) {
+  std::vector<int64_t> tokens;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    try {
+      size_t used = 0;
+      tokens.push_back(std::stoll(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      throw InputError("--tokens: '" + item + "' is not an integer");
+    }
+  }
+  if (tokens.empty()) throw InputError("--tokens: no tokens given");
+  return tokens;
+}
+
+std::vector<std::string> split_names(const std::string& text) {
+  std::vector<std::string> names;
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) if (!item.empty()) names.push_back(item);
+  return names;
+}
+
+}  // namespace
+
+Command add_run(CLI::App& app) {
+  struct Args {
+    std::string model, inputs, tokens, out, outputs, mark, kernels = "fast";
+  };
+  auto args = std::make_shared<Args>();
+  CLI::App* sub = app.add_subcommand("run", "Run a model on inputs with the reference interpreter");
+  sub->add_option("MODEL", args->model, "HF checkpoint directory or a model file loopvla wrote")->required();
+  sub->add_option("--inputs", args->inputs, "safetensors file of named inputs (input_ids, position_ids, ...)");
+  sub->add_option("--tokens", args->tokens, "shortcut for input_ids: comma-separated token ids");
+  sub->add_option("-o,--output", args->out, "safetensors file for the outputs")->required();
+  sub->add_option("--outputs", args->outputs, "comma-separated outputs to keep (default: all)");
+  sub->add_option("--mark", args->mark, "'all': also write every layer's output, named by layer");
+  sub->add_option("--kernels", args->kernels, "fast | reference (the scalar oracle)")->capture_default_str();
+  return [args] {
+    if (args->inputs.empty() == args->tokens.empty()) throw InputError("give exactly one of --inputs and --tokens");
+    if (!args->mark.empty() && args->mark != "all") throw InputError("--mark accepts only 'all'");
+    if (args->kernels != "fast" && args->kernels != "reference") throw InputError("--kernels must be fast or reference");
+    const Graph graph = load_graph(args->model);
+    std::map<std::string, HostTensor> inputs;
+    if (!args->inputs.empty()) {
+      inputs = read_tensor_file(args->inputs);
+    } else {
+      const auto tokens = parse_token_list(args->tokens);
+      inputs["input_ids"] = HostTensor::ints({static_cast<int64_t>(tokens.size())}, tokens);
+    }
+    complete_inputs(graph, inputs);
+    RunOptions options;
+    options.mode = args->kernels == "fast" ? kernels::Mode::kFast : kernels::Mode::kReference;
+    options.mark_all = args->mark == "all";
+    auto outputs = Interpreter(graph).run(inputs, options);
+    if (!args->outputs.empty()) {
+      std::map<std::string, HostTensor> kept;
+      for (const auto& name : split_names(args->outputs)) {
+        const auto it = outputs.find(name);
+        if (it == outputs.end()) throw InputError("--outputs: the model has no output '" + name + "'");
+        kept[name] = std::move(it->second);
+      }
+      if (options.mark_all) {
+        for (auto& [name, t] : outputs) if (name.rfind("layers.", 0) == 0) kept[name] = std::move(t);
+      }
+      outputs = std::move(kept);
+    }
+    write_tensor_file(args->out, outputs, {{"loopvla.source", args->model}});
+    std::cout << "wrote " << args->out << " (" << outputs.size() << " tensors)\n";
+    return 0;
+  };
+}
+
+Command add_print(CLI::App& app) {
+  struct Args {
+    std::string model, passes, print_after;
+    bool time_passes = false;
+  };
+  auto args = std::make_shared<Args>();
+  CLI::App* sub = app.add_subcommand("print", "Print a model's graph in the IR text form");
+  sub->add_option("MODEL", args->model, "HF checkpoint directory or a model file loopvla wrote")->required();
+  sub->add_option("--passes", args->passes, "comma-separated passes to run first (e.g. dce)");
+  sub->add_option("--print-after", args->print_after, "dump the graph after these passes (or 'all')");
+  sub->add_flag("--time-passes", args->time_passes, "report each pass's time");
+  return [args] {
+    Graph graph = load_graph(args->model);
+    PassManager manager;
+    for (const auto& name : split_names(args->passes)) manager.add(find_pass(name));
+    PassOptions options;
+    for (const auto& name : split_names(args->print_after)) {
+      if (name != "all") find_pass(name);
+      options.print_after.insert(name);
+    }
+    options.time_passes = args->time_passes;
+    options.log = &std::cout;
+    manager.run(graph, options);
+    std::cout << print_graph(graph);
+    return 0;
+  };
+}
+
+}  // namespace loopvla::cli

@@ -1,0 +1,202 @@
+#include "graph/type_rules.h"
+
+#include "runtime/error.h"
+
+namespace loopvla {
+namespace {
+
+[[noreturn]] void fail(const Node& node, const std::string& what) {
+  throw InputError("graph: " + std::string(op_kind_name(node.kind)) + " '" + node.name + "': " + what);
+}
+
+const Type& operand_type(const Graph& g, const Node& node, size_t i) {
+  if (i >= node.operands.size()) fail(node, "missing operand " + std::to_string(i));
+  const ValueId id = node.operands[i];
+  if (id < 0 || static_cast<size_t>(id) >= g.arena_size()) fail(node, "operand " + std::to_string(i) + " is not a value");
+  return g.node(id).type;
+}
+
+void expect_operands(const Node& node, size_t min, size_t max) {
+  if (node.operands.size() < min || node.operands.size() > max) {
+    fail(node, "takes " + (min == max ? std::to_string(min) : std::to_string(min) + ".." + std::to_string(max)) +
+                   " operands, has " + std::to_string(node.operands.size()));
+  }
+}
+
+void expect_f32(const Node& node, const Type& t, const char* what) {
+  if (t.dtype != DType::kF32) fail(node, std::string(what) + " must be f32, is " + type_to_string(t));
+}
+
+void expect_float(const Node& node, const Type& t, const char* what) {
+  if (!is_float_dtype(t.dtype)) fail(node, std::string(what) + " must be floating point, is " + type_to_string(t));
+}
+
+// Element count as (fixed product, number of S dims): S is symbolic, so counts compare by both.
+std::pair<int64_t, int> symbolic_count(const std::vector<int64_t>& dims) {
+  int64_t fixed = 1;
+  int seq = 0;
+  for (int64_t d : dims) {
+    if (d == kSeqDim) ++seq;
+    else fixed *= d;
+  }
+  return {fixed, seq};
+}
+
+Type with_last_dim(Type t, int64_t last) {
+  t.dims.back() = last;
+  return t;
+}
+
+Type infer_linear(const Graph& g, const Node& node) {
+  expect_operands(node, 2, 3);
+  const Type& x = operand_type(g, node, 0);
+  const Type& w = operand_type(g, node, 1);
+  expect_f32(node, x, "input");
+  expect_float(node, w, "weight");
+  if (x.rank() < 1 || w.rank() != 2 || w.dims[1] != x.dims.back()) {
+    fail(node, "input " + type_to_string(x) + " does not match weight " + type_to_string(w) + " (expects [..., K] and [N, K])");
+  }
+  if (node.operands.size() == 3) {
+    const Type& b = operand_type(g, node, 2);
+    expect_float(node, b, "bias");
+    if (b.dims != std::vector<int64_t>{w.dims[0]}) fail(node, "bias " + type_to_string(b) + " must be [" + std::to_string(w.dims[0]) + "]");
+  }
+  return with_last_dim(x, w.dims[0]);
+}
+
+Type infer_rope(const Graph& g, const Node& node) {
+  expect_operands(node, 2, 2);
+  const Type& x = operand_type(g, node, 0);
+  const Type& pos = operand_type(g, node, 1);
+  expect_f32(node, x, "input");
+  if (x.rank() != 3 || x.dims[2] % 2 != 0) fail(node, "input must be [S, heads, even head_dim], is " + type_to_string(x));
+  if (pos.dtype != DType::kI64) fail(node, "positions must be i64");
+  const bool multi = node.attrs.count("mrope_section") != 0;
+  const std::vector<int64_t> want = multi ? std::vector<int64_t>{3, x.dims[0]} : std::vector<int64_t>{x.dims[0]};
+  if (pos.dims != want) fail(node, "positions " + type_to_string(pos) + " must be " + type_to_string({DType::kI64, want}));
+  if (!(attr_float(node, "theta") > 0)) fail(node, "theta must be positive");
+  if (multi) {
+    int64_t total = 0;
+    for (int64_t s : attr_ints(node, "mrope_section")) total += s;
+    if (attr_ints(node, "mrope_section").size() != 3 || total != x.dims[2] / 2) fail(node, "mrope_section must be three sizes summing to head_dim/2");
+  }
+  return x;
+}
+
+Type infer_attention(const Graph& g, const Node& node) {
+  expect_operands(node, 3, 3);
+  const Type& q = operand_type(g, node, 0);
+  const Type& k = operand_type(g, node, 1);
+  const Type& v = operand_type(g, node, 2);
+  for (const Type* t : {&q, &k, &v}) {
+    expect_f32(node, *t, "q, k and v");
+    if (t->rank() != 3) fail(node, "q, k, v must be [S, heads, head_dim]");
+  }
+  if (k.dims != std::vector<int64_t>{q.dims[0], k.dims[1], q.dims[2]} || v.dims[0] != q.dims[0] || v.dims[1] != k.dims[1]) {
+    fail(node, "k " + type_to_string(k) + " / v " + type_to_string(v) + " do not match q " + type_to_string(q));
+  }
+  if (q.dims[1] % k.dims[1] != 0) fail(node, "query heads " + std::to_string(q.dims[1]) + " not a multiple of kv heads " + std::to_string(k.dims[1]));
+  const std::string& mask = attr_string(node, "mask");
+  if (mask != "causal" && mask != "none") fail(node, "mask '" + mask + "' is not causal or none");
+  attr_float(node, "scale");
+  return {DType::kF32, {q.dims[0], q.dims[1], v.dims[2]}};
+}
+
+Type infer_reshape(const Graph& g, const Node& node) {
+  expect_operands(node, 1, 1);
+  const Type& x = operand_type(g, node, 0);
+  expect_f32(node, x, "input");
+  const auto& shape = attr_ints(node, "shape");
+  for (int64_t d : shape) {
+    if (d < 1 && d != kSeqDim) fail(node, "shape entries must be positive or S");
+  }
+  if (symbolic_count(shape) != symbolic_count(x.dims)) fail(node, "cannot reshape " + type_to_string(x) + " to " + type_to_string({DType::kF32, shape}));
+  return {DType::kF32, shape};
+}
+
+Type infer_loop_result(const Graph& g, const Node& node) {
+  expect_operands(node, 1, 1);
+  const Node& loop = g.node(node.operands[0]);
+  if (loop.kind != OpKind::kLoop || !loop.region) fail(node, "operand is not a loop");
+  const int64_t index = attr_int(node, "index");
+  const auto carried = loop_carried_types(g, loop);
+  if (index >= 0 && index < static_cast<int64_t>(carried.size())) return carried[static_cast<size_t>(index)];
+  // Per-iteration outputs: yield operands after the carried ones, stacked over iterations.
+  const ValueId yield = loop.region->nodes.empty() ? kNoValue : loop.region->nodes.back();
+  if (yield == kNoValue || g.node(yield).kind != OpKind::kYield) fail(node, "loop body has no yield");
+  const auto& yielded = g.node(yield).operands;
+  if (index < 0 || index >= static_cast<int64_t>(yielded.size())) fail(node, "index " + std::to_string(index) + " out of range");
+  Type t = g.node(yielded[static_cast<size_t>(index)]).type;
+  t.dims.insert(t.dims.begin(), attr_int(loop, "bound"));
+  return t;
+}
+
+}  // namespace
+
+std::vector<Type> loop_carried_types(const Graph& g, const Node& loop) {
+  std::vector<Type> types;
+  for (ValueId id : loop.operands) types.push_back(g.node(id).type);
+  return types;
+}
+
+Type infer_type(const Graph& g, const Node& node) {
+  switch (node.kind) {
+    case OpKind::kInput:
+      attr_string(node, "name");
+      if (node.type.dtype != DType::kI64 && node.type.dtype != DType::kF32) fail(node, "inputs are i64 or f32");
+      return node.type;
+    case OpKind::kWeight:
+    case OpKind::kBlockArg:
+      return node.type;
+    case OpKind::kEmbed: {
+      expect_operands(node, 2, 2);
+      const Type& table = operand_type(g, node, 0);
+      const Type& ids = operand_type(g, node, 1);
+      expect_float(node, table, "table");
+      if (table.rank() != 2) fail(node, "table must be [vocab, hidden]");
+      if (ids.dtype != DType::kI64 || ids.rank() != 1) fail(node, "ids must be i64[S]");
+      return {DType::kF32, {ids.dims[0], table.dims[1]}};
+    }
+    case OpKind::kRmsNorm: {
+      expect_operands(node, 2, 2);
+      const Type& x = operand_type(g, node, 0);
+      const Type& gamma = operand_type(g, node, 1);
+      expect_f32(node, x, "input");
+      expect_float(node, gamma, "gamma");
+      if (x.rank() < 1 || gamma.dims != std::vector<int64_t>{x.dims.back()}) fail(node, "gamma " + type_to_string(gamma) + " does not match input " + type_to_string(x));
+      if (!(attr_float(node, "eps") > 0)) fail(node, "eps must be positive");
+      return x;
+    }
+    case OpKind::kLinear: return infer_linear(g, node);
+    case OpKind::kAdd:
+    case OpKind::kMul: {
+      expect_operands(node, 2, 2);
+      const Type& a = operand_type(g, node, 0);
+      const Type& b = operand_type(g, node, 1);
+      expect_f32(node, a, "operands");
+      if (a != b) fail(node, "operand types differ: " + type_to_string(a) + " vs " + type_to_string(b));
+      return a;
+    }
+    case OpKind::kSilu:
+    case OpKind::kGelu:
+    case OpKind::kGeluTanh: {
+      expect_operands(node, 1, 1);
+      expect_f32(node, operand_type(g, node, 0), "input");
+      return operand_type(g, node, 0);
+    }
+    case OpKind::kReshape: return infer_reshape(g, node);
+    case OpKind::kRope: return infer_rope(g, node);
+    case OpKind::kAttention: return infer_attention(g, node);
+    case OpKind::kLoop: {
+      if (node.operands.empty()) fail(node, "needs at least one carried value");
+      if (attr_int(node, "bound") < 1) fail(node, "bound must be at least 1");
+      return operand_type(g, node, 0);
+    }
+    case OpKind::kLoopResult: return infer_loop_result(g, node);
+    case OpKind::kYield: return {DType::kBool, {}};
+    case OpKind::kCount: break;
+  }
+  fail(node, "unknown op");
+}
+
+}  // namespace loopvla

@@ -1,0 +1,286 @@
+#include "runtime/interpreter/interpreter.h"
+
+#include <cmath>
+#include <cstring>
+#include <functional>
+#include <set>
+
+#include "runtime/error.h"
+
+namespace loopvla {
+
+namespace {
+
+kernels::RopeParams rope_params(const Node& n, int64_t head_dim) {
+  kernels::RopeParams p;
+  p.theta = attr_float(n, "theta");
+  p.head_dim = head_dim;
+  const std::string& type = attr_string(n, "rope_type");
+  if (type == "linear") p.scaling = kernels::RopeParams::Scaling::kLinear;
+  else if (type == "llama3") p.scaling = kernels::RopeParams::Scaling::kLlama3;
+  else if (type != "default") throw InputError("graph: rope '" + n.name + "' has unknown rope_type '" + type + "'");
+  if (p.scaling != kernels::RopeParams::Scaling::kNone) p.factor = attr_float(n, "factor");
+  if (p.scaling == kernels::RopeParams::Scaling::kLlama3) {
+    p.low_freq_factor = attr_float(n, "low_freq_factor");
+    p.high_freq_factor = attr_float(n, "high_freq_factor");
+    p.original_max_positions = attr_float(n, "original_max_positions");
+  }
+  if (n.attrs.count("mrope_section")) {
+    p.mrope_section = attr_ints(n, "mrope_section");
+    p.mrope_interleaved = attr_int(n, "mrope_interleaved") != 0;
+  }
+  return p;
+}
+
+}  // namespace
+
+Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
+  for (const auto& [name, ref] : graph.weights()) {
+    Weight w;
+    const size_t count = ref.bytes.size() / dtype_size(ref.dtype);
+    const bool aligned = reinterpret_cast<uintptr_t>(ref.bytes.data()) % alignof(float) == 0;
+    if (ref.dtype == DType::kF32 && aligned) {
+      w.data = reinterpret_cast<const float*>(ref.bytes.data());
+    } else {
+      w.converted.resize(count);
+      convert_to_f32(ref.dtype, ref.bytes.data(), w.converted.data(), count);
+      w.data = w.converted.data();
+    }
+    weights_.emplace(name, std::move(w));
+  }
+}
+
+// One run: value storage, the bound sequence length, and the marks collected.
+class Execution {
+ public:
+  Execution(const Interpreter& interp, const RunOptions& options)
+      : in_(interp), g_(interp.graph_), options_(options), values_(g_.arena_size()) {}
+
+  std::map<std::string, HostTensor> run(const std::map<std::string, HostTensor>& inputs) {
+    bind_inputs(inputs);
+    execute_block(g_.top(), "");
+    std::map<std::string, HostTensor> out = std::move(marks_);
+    for (const auto& [name, id] : g_.outputs()) out[name] = value(id);
+    return out;
+  }
+
+ private:
+  void bind_inputs(const std::map<std::string, HostTensor>& inputs) {
+    for (ValueId id : g_.top()) {
+      const Node& n = g_.node(id);
+      if (n.kind != OpKind::kInput) continue;
+      const std::string& name = attr_string(n, "name");
+      const auto it = inputs.find(name);
+      if (it == inputs.end()) throw InputError("input '" + name + "' is required (" + type_to_string(n.type) + ")");
+      const HostTensor& t = it->second;
+      if (t.dtype != n.type.dtype) throw InputError("input '" + name + "' must be " + type_to_string(n.type));
+      if (t.shape.size() != n.type.dims.size()) throw InputError("input '" + name + "' has shape " + shape_string(t.shape) + ", expected " + type_to_string(n.type));
+      for (size_t d = 0; d < t.shape.size(); ++d) {
+        const int64_t want = n.type.dims[d];
+        if (want == kSeqDim) {
+          if (seq_ == 0) seq_ = t.shape[d];
+          if (t.shape[d] != seq_) throw InputError("input '" + name + "' has sequence length " + std::to_string(t.shape[d]) + " but another input has " + std::to_string(seq_));
+        } else if (t.shape[d] != want) {
+          throw InputError("input '" + name + "' has shape " + shape_string(t.shape) + ", expected " + type_to_string(n.type));
+        }
+      }
+      values_[static_cast<size_t>(id)] = t;
+    }
+    if (seq_ < 1 || seq_ > g_.seq_bound()) {
+      throw InputError("sequence length " + std::to_string(seq_) + " is outside 1.." + std::to_string(g_.seq_bound()) + " (the graph's bound)");
+    }
+  }
+
+  std::vector<int64_t> concrete(const Type& t) const {
+    std::vector<int64_t> dims = t.dims;
+    for (int64_t& d : dims) if (d == kSeqDim) d = seq_;
+    return dims;
+  }
+
+  const HostTensor& value(ValueId id) const { return values_[static_cast<size_t>(id)]; }
+
+  const float* floats(ValueId id) const {
+    const Node& n = g_.node(id);
+    if (n.kind == OpKind::kWeight) return in_.weights_.at(attr_string(n, "name")).data;
+    return value(id).f32.data();
+  }
+
+  HostTensor& fresh(ValueId id) {
+    HostTensor& t = values_[static_cast<size_t>(id)];
+    t.dtype = DType::kF32;
+    t.shape = concrete(g_.node(id).type);
+    t.f32.assign(static_cast<size_t>(t.element_count()), 0.0f);
+    return t;
+  }
+
+  // Values defined in `nodes` are released after their last use in the block (a use inside a loop
+  // body counts at the loop), so peak memory is the live set, not the whole graph.
+  std::vector<std::vector<ValueId>> release_schedule(const std::vector<ValueId>& nodes) const {
+    std::map<ValueId, size_t> last_use;
+    std::function<void(const Node&, size_t)> note = [&](const Node& n, size_t at) {
+      for (ValueId op : n.operands) last_use[op] = at;
+      if (n.region) for (ValueId inner : n.region->nodes) note(g_.node(inner), at);
+    };
+    for (size_t i = 0; i < nodes.size(); ++i) note(g_.node(nodes[i]), i);
+    std::vector<std::vector<ValueId>> schedule(nodes.size());
+    std::set<ValueId> defined(nodes.begin(), nodes.end());
+    std::set<ValueId> kept;
+    for (const auto& [name, id] : g_.outputs()) kept.insert(id);
+    for (const auto& [id, at] : last_use) {
+      if (defined.count(id) && !kept.count(id) && g_.node(nodes[at]).kind != OpKind::kYield) schedule[at].push_back(id);
+    }
+    return schedule;
+  }
+
+  void execute_block(const std::vector<ValueId>& nodes, const std::string& mark_suffix) {
+    const auto schedule = release_schedule(nodes);
+    for (size_t i = 0; i < nodes.size(); ++i) {
+      const ValueId id = nodes[i];
+      const Node& n = g_.node(id);
+      if (n.kind == OpKind::kYield) return;  // the caller reads the yielded values
+      execute(id);
+      if (options_.mark_all && n.attrs.count("mark")) marks_[attr_string(n, "mark") + mark_suffix] = value(id);
+      for (ValueId dead : schedule[i]) values_[static_cast<size_t>(dead)] = HostTensor{};
+    }
+  }
+
+  void execute(ValueId id) {
+    const Node& n = g_.node(id);
+    switch (n.kind) {
+      case OpKind::kInput:
+      case OpKind::kWeight:
+      case OpKind::kBlockArg:
+        return;
+      case OpKind::kEmbed: return run_embed(id);
+      case OpKind::kRmsNorm: {
+        HostTensor& y = fresh(id);
+        const int64_t dim = y.shape.back();
+        kernels::rms_norm(floats(n.operands[0]), y.element_count() / dim, dim, floats(n.operands[1]), attr_float(n, "eps"), y.f32.data());
+        return;
+      }
+      case OpKind::kLinear: {
+        HostTensor& y = fresh(id);
+        const int64_t in = g_.node(n.operands[1]).type.dims[1];
+        const int64_t out = y.shape.back();
+        kernels::linear(options_.mode, floats(n.operands[0]), y.element_count() / out, in, floats(n.operands[1]), out,
+                        n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, y.f32.data());
+        return;
+      }
+      case OpKind::kAdd: return elementwise2(id, kernels::add);
+      case OpKind::kMul: return elementwise2(id, kernels::mul);
+      case OpKind::kSilu: return elementwise1(id, kernels::silu);
+      case OpKind::kGelu: return elementwise1(id, kernels::gelu);
+      case OpKind::kGeluTanh: return elementwise1(id, kernels::gelu_tanh);
+      case OpKind::kReshape: {
+        HostTensor& y = fresh(id);
+        std::memcpy(y.f32.data(), floats(n.operands[0]), y.f32.size() * sizeof(float));
+        return;
+      }
+      case OpKind::kRope: return run_rope(id);
+      case OpKind::kAttention: return run_attention(id);
+      case OpKind::kLoop: return run_loop(id);
+      case OpKind::kLoopResult: {
+        values_[static_cast<size_t>(id)] = loop_results_.at(n.operands[0]).at(static_cast<size_t>(attr_int(n, "index")));
+        return;
+      }
+      case OpKind::kYield:
+      case OpKind::kCount:
+        break;
+    }
+    throw std::logic_error("interpreter: unhandled op " + std::string(op_kind_name(n.kind)));
+  }
+
+  void elementwise1(ValueId id, void (*kernel)(const float*, float*, int64_t)) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    kernel(floats(n.operands[0]), y.f32.data(), y.element_count());
+  }
+
+  void elementwise2(ValueId id, void (*kernel)(const float*, const float*, float*, int64_t)) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    kernel(floats(n.operands[0]), floats(n.operands[1]), y.f32.data(), y.element_count());
+  }
+
+  void run_embed(ValueId id) {
+    const Node& n = g_.node(id);
+    const HostTensor& ids = value(n.operands[1]);
+    const int64_t vocab = g_.node(n.operands[0]).type.dims[0];
+    for (size_t i = 0; i < ids.i64.size(); ++i) {
+      if (ids.i64[i] < 0 || ids.i64[i] >= vocab) {
+        throw InputError("token id " + std::to_string(ids.i64[i]) + " at position " + std::to_string(i) + " is outside the vocabulary of " + std::to_string(vocab));
+      }
+    }
+    HostTensor& y = fresh(id);
+    kernels::embed(floats(n.operands[0]), y.shape.back(), ids.i64.data(), static_cast<int64_t>(ids.i64.size()), y.f32.data());
+  }
+
+  void run_rope(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    std::memcpy(y.f32.data(), floats(n.operands[0]), y.f32.size() * sizeof(float));
+    const int64_t heads = y.shape[1], head_dim = y.shape[2];
+    const kernels::RopeParams p = rope_params(n, head_dim);
+    std::vector<float> cos_t(static_cast<size_t>(seq_ * head_dim / 2)), sin_t(cos_t.size());
+    kernels::rope_tables(p, value(n.operands[1]).i64.data(), seq_, cos_t.data(), sin_t.data());
+    kernels::rope_apply(y.f32.data(), seq_, heads, head_dim, cos_t.data(), sin_t.data());
+  }
+
+  void run_attention(ValueId id) {
+    const Node& n = g_.node(id);
+    const Type& q = g_.node(n.operands[0]).type;
+    const Type& k = g_.node(n.operands[1]).type;
+    HostTensor& y = fresh(id);
+    const kernels::MaskKind mask = attr_string(n, "mask") == "causal" ? kernels::MaskKind::kCausal : kernels::MaskKind::kNone;
+    kernels::attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), seq_, q.dims[1], k.dims[1],
+                       q.dims[2], y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data());
+  }
+
+  void run_loop(ValueId id) {
+    const Node& n = g_.node(id);
+    const Region& body = *n.region;
+    const size_t carried = n.operands.size();
+    const int64_t bound = attr_int(n, "bound");
+    for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = value(n.operands[i]);
+    const Node& yield = g_.node(body.nodes.back());
+    std::vector<std::vector<HostTensor>> per_iteration(yield.operands.size() - carried);
+    for (int64_t it = 0; it < bound; ++it) {
+      values_[static_cast<size_t>(body.args[carried])] = HostTensor::ints({}, {it});
+      execute_block(body.nodes, ".iter" + std::to_string(it + 1));
+      for (size_t e = carried; e < yield.operands.size(); ++e) per_iteration[e - carried].push_back(value(yield.operands[e]));
+      std::vector<HostTensor> next;
+      for (size_t i = 0; i < carried; ++i) next.push_back(value(yield.operands[i]));
+      for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = std::move(next[i]);
+    }
+    std::vector<HostTensor>& results = loop_results_[id];
+    for (size_t i = 0; i < carried; ++i) results.push_back(value(body.args[i]));
+    for (auto& stack : per_iteration) results.push_back(stack_tensors(stack));
+    values_[static_cast<size_t>(id)] = results.front();
+  }
+
+  static HostTensor stack_tensors(const std::vector<HostTensor>& parts) {
+    HostTensor out;
+    out.dtype = parts.front().dtype;
+    out.shape = parts.front().shape;
+    out.shape.insert(out.shape.begin(), static_cast<int64_t>(parts.size()));
+    for (const auto& p : parts) {
+      out.f32.insert(out.f32.end(), p.f32.begin(), p.f32.end());
+      out.i64.insert(out.i64.end(), p.i64.begin(), p.i64.end());
+    }
+    return out;
+  }
+
+  const Interpreter& in_;
+  const Graph& g_;
+  const RunOptions& options_;
+  std::vector<HostTensor> values_;
+  std::map<ValueId, std::vector<HostTensor>> loop_results_;
+  std::map<std::string, HostTensor> marks_;
+  int64_t seq_ = 0;
+};
+
+std::map<std::string, HostTensor> Interpreter::run(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const {
+  return Execution(*this, options).run(inputs);
+}
+
+}  // namespace loopvla

@@ -1,0 +1,40 @@
+// The reference interpreter: executes any verified graph on the runtime kernels. It is the only
+// code that maps IR ops to kernels; generated runtimes never link it.
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "graph/ir.h"
+#include "runtime/host_tensor.h"
+#include "runtime/kernels.h"
+
+namespace loopvla {
+
+struct RunOptions {
+  kernels::Mode mode = kernels::Mode::kFast;
+  bool mark_all = false;  // also return every value marked for bisection, under its mark label
+};
+
+class Interpreter {
+ public:
+  // Weights are converted to f32 once here (F32 weights that are aligned are used in place).
+  explicit Interpreter(const Graph& graph);
+
+  // Inputs by name (every graph input must be given, with the declared dtype and a shape that
+  // binds S consistently). Returns the graph's outputs, plus marked values with mark_all.
+  std::map<std::string, HostTensor> run(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const;
+
+ private:
+  struct Weight {
+    std::vector<float> converted;  // empty when `data` points into the mapped file
+    const float* data = nullptr;
+  };
+  const Graph& graph_;
+  std::map<std::string, Weight> weights_;
+
+  friend class Execution;
+};
+
+}  // namespace loopvla

@@ -1,0 +1,57 @@
+// Compute kernels on float32 row-major buffers. Each kernel with a fast path also has a scalar
+// reference (double accumulation), always built, used as the oracle in tests and by
+// `--kernels reference`. Kernels know nothing of the IR.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace loopvla::kernels {
+
+enum class Mode : uint8_t { kReference, kFast };
+
+// y[rows, out] = x[rows, in] * w[out, in]^T (+ bias[out] when not null).
+void linear(Mode mode, const float* x, int64_t rows, int64_t in, const float* w, int64_t out, const float* bias, float* y);
+
+// y = x / sqrt(mean(x^2) + eps) * gamma, per row of `dim` elements.
+void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, double eps, float* y);
+
+void add(const float* a, const float* b, float* y, int64_t n);
+void mul(const float* a, const float* b, float* y, int64_t n);
+void silu(const float* x, float* y, int64_t n);
+void gelu(const float* x, float* y, int64_t n);       // x * Phi(x), erf form
+void gelu_tanh(const float* x, float* y, int64_t n);  // tanh approximation
+
+// Rows of `table` picked by `ids` (already range-checked by the caller).
+void embed(const float* table, int64_t hidden, const int64_t* ids, int64_t count, float* y);
+
+struct RopeParams {
+  double theta = 10000.0;
+  int64_t head_dim = 0;
+  enum class Scaling : uint8_t { kNone, kLinear, kLlama3 } scaling = Scaling::kNone;
+  double factor = 1.0;
+  double low_freq_factor = 1.0;
+  double high_freq_factor = 4.0;
+  double original_max_positions = 8192;
+  std::vector<int64_t> mrope_section;  // empty: 1-D positions
+  bool mrope_interleaved = false;
+};
+
+// Inverse frequencies of the rotary pairs, scaling applied: head_dim/2 values.
+std::vector<double> rope_inverse_frequencies(const RopeParams& p);
+
+// cos/sin tables [seq, head_dim/2] for positions [seq] (1-D) or [3, seq] (t, h, w rows; M-RoPE
+// picks each pair's axis by mrope_section, interleaved or in chunks). Angles in double.
+void rope_tables(const RopeParams& p, const int64_t* positions, int64_t seq, float* cos_out, float* sin_out);
+
+// Rotate-half RoPE in place on x[seq, heads, head_dim] with tables from rope_tables.
+void rope_apply(float* x, int64_t seq, int64_t heads, int64_t head_dim, const float* cos_t, const float* sin_t);
+
+enum class MaskKind : uint8_t { kNone, kCausal };
+
+// out[seq, q_heads, v_dim] = softmax(q k^T * scale + mask) v per head; query head h reads kv head
+// h / (q_heads / kv_heads) (grouped-query attention).
+void attention(Mode mode, const float* q, const float* k, const float* v, int64_t seq, int64_t q_heads, int64_t kv_heads,
+               int64_t head_dim, int64_t v_dim, float scale, MaskKind mask, float* out);
+
+}  // namespace loopvla::kernels

@@ -1,0 +1,51 @@
+// Kernels with a single implementation: their cost is memory-bound and the loop is already what a
+// fast path would be.
+#include <cmath>
+
+#include "runtime/kernels.h"
+
+namespace loopvla::kernels {
+
+void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, double eps, float* y) {
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* xr = x + r * dim;
+    double sum = 0;
+    for (int64_t i = 0; i < dim; ++i) sum += static_cast<double>(xr[i]) * xr[i];
+    const float inv = static_cast<float>(1.0 / std::sqrt(sum / static_cast<double>(dim) + eps));
+    float* yr = y + r * dim;
+    for (int64_t i = 0; i < dim; ++i) yr[i] = gamma[i] * (xr[i] * inv);
+  }
+}
+
+void add(const float* a, const float* b, float* y, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) y[i] = a[i] + b[i];
+}
+
+void mul(const float* a, const float* b, float* y, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) y[i] = a[i] * b[i];
+}
+
+void silu(const float* x, float* y, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) y[i] = x[i] / (1.0f + std::exp(-x[i]));
+}
+
+void gelu(const float* x, float* y, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) y[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));
+}
+
+void gelu_tanh(const float* x, float* y, int64_t n) {
+  constexpr float kSqrt2OverPi = 0.79788456080286536f;
+  for (int64_t i = 0; i < n; ++i) {
+    const float v = x[i];
+    y[i] = 0.5f * v * (1.0f + std::tanh(kSqrt2OverPi * (v + 0.044715f * v * v * v)));
+  }
+}
+
+void embed(const float* table, int64_t hidden, const int64_t* ids, int64_t count, float* y) {
+  for (int64_t t = 0; t < count; ++t) {
+    const float* row = table + ids[t] * hidden;
+    for (int64_t i = 0; i < hidden; ++i) y[t * hidden + i] = row[i];
+  }
+}
+
+}  // namespace loopvla::kernels

@@ -1,0 +1,49 @@
+// Scalar reference kernels: plain loops with double accumulation. The oracle for the fast path.
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "runtime/kernels_impl.h"
+
+namespace loopvla::kernels::reference {
+
+void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t out, const float* bias, float* y) {
+  for (int64_t r = 0; r < rows; ++r) {
+    for (int64_t o = 0; o < out; ++o) {
+      double sum = bias ? bias[o] : 0.0;
+      for (int64_t i = 0; i < in; ++i) sum += static_cast<double>(x[r * in + i]) * w[o * in + i];
+      y[r * out + o] = static_cast<float>(sum);
+    }
+  }
+}
+
+void attention(const float* q, const float* k, const float* v, int64_t seq, int64_t q_heads, int64_t kv_heads,
+               int64_t head_dim, int64_t v_dim, float scale, MaskKind mask, float* out) {
+  const int64_t group = q_heads / kv_heads;
+  std::vector<double> scores(static_cast<size_t>(seq));
+  for (int64_t h = 0; h < q_heads; ++h) {
+    const int64_t kvh = h / group;
+    for (int64_t t = 0; t < seq; ++t) {
+      const float* qt = q + (t * q_heads + h) * head_dim;
+      const int64_t visible = mask == MaskKind::kCausal ? t + 1 : seq;
+      double max_score = -std::numeric_limits<double>::infinity();
+      for (int64_t j = 0; j < visible; ++j) {
+        const float* kj = k + (j * kv_heads + kvh) * head_dim;
+        double dot = 0;
+        for (int64_t d = 0; d < head_dim; ++d) dot += static_cast<double>(qt[d]) * kj[d];
+        scores[static_cast<size_t>(j)] = dot * scale;
+        max_score = std::max(max_score, scores[static_cast<size_t>(j)]);
+      }
+      double total = 0;
+      for (int64_t j = 0; j < visible; ++j) total += scores[static_cast<size_t>(j)] = std::exp(scores[static_cast<size_t>(j)] - max_score);
+      float* ot = out + (t * q_heads + h) * v_dim;
+      for (int64_t d = 0; d < v_dim; ++d) {
+        double acc = 0;
+        for (int64_t j = 0; j < visible; ++j) acc += scores[static_cast<size_t>(j)] * v[(j * kv_heads + kvh) * v_dim + d];
+        ot[d] = static_cast<float>(acc / total);
+      }
+    }
+  }
+}
+
+}  // namespace loopvla::kernels::reference
