@@ -1,1 +1,4 @@
+find_package(benchmark REQUIRED)
 
+add_executable(bench_interpreter bench_interpreter.cpp)
+target_link_libraries(bench_interpreter PRIVATE loopvla_importer loopvla_interpreter benchmark::benchmark)

@@ -2,7 +2,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 add_library(loopvla_test_util STATIC test_util.cpp)
-target_link_libraries(loopvla_test_util PUBLIC loopvla_importer GTest::gtest)
+target_link_libraries(loopvla_test_util PUBLIC loopvla_importer loopvla_passes loopvla_interpreter GTest::gtest)
 target_compile_definitions(loopvla_test_util PUBLIC
   LOOPVLA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
   LOOPVLA_CLI="$<TARGET_FILE:loopvla>")
@@ -18,4 +18,13 @@ endfunction()
 loopvla_test(dtype_test dtype_test.cpp)
 loopvla_test(safetensors_test safetensors_test.cpp safetensors_writer_test.cpp)
 loopvla_test(importer_test hf_config_test.cpp checkpoint_test.cpp fixtures_test.cpp synth_test.cpp)
-loopvla_test(cli_test cli_test.cpp)
+loopvla_test(cli_test cli_test.cpp logits_test.cpp)
+loopvla_test(graph_test graph_test.cpp positions_test.cpp)
+loopvla_test(kernels_test kernels_test.cpp)
+
+# Independent float64 reference (Debian's python3 + numpy, installed by scripts/setup.sh).
+find_program(LOOPVLA_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+add_test(NAME Reference.DecoderMatchesFloat64
+  COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_decoder.py
+          --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/reference-work)
+set_tests_properties(Reference.DecoderMatchesFloat64 PROPERTIES TIMEOUT 600)

@@ -1,0 +1,171 @@
+// The IR: text round trips, the verifier's rules, loops in the interpreter, DCE.
+#include <gtest/gtest.h>
+
+#include "graph/builder.h"
+#include "graph/text_format.h"
+#include "graph/verifier.h"
+#include "importer/decoder_graph.h"
+#include "importer/model_loader.h"
+#include "importer/synth.h"
+#include "passes/pass_manager.h"
+#include "passes/passes.h"
+#include "runtime/error.h"
+#include "runtime/interpreter/interpreter.h"
+#include "tests/test_util.h"
+
+namespace loopvla {
+namespace {
+
+// Parses `text` into a graph sharing `source`'s weight table.
+Graph reparse(const Graph& source, const std::string& text) {
+  Graph g;
+  for (const auto& [name, ref] : source.weights()) g.add_weight(name, ref);
+  parse_graph(text, g);
+  verify_graph(g);
+  return g;
+}
+
+void expect_round_trip(const Graph& g) {
+  const std::string text = print_graph(g);
+  const Graph back = reparse(g, text);
+  EXPECT_EQ(print_graph(back), text);
+  EXPECT_EQ(back.outputs().size(), g.outputs().size());
+}
+
+TEST(GraphText, EveryFixtureAndSynthGraphRoundTrips) {
+  for (const char* name : {"qwen3", "qwen2", "smollm2", "llama_sharded"}) {
+    const Graph g = load_graph(test::data_path(std::string("hf-tiny/") + name));
+    expect_round_trip(g);
+  }
+  test::ScratchDir dir;
+  for (const char* arch : {"qwen3", "qwen2", "llama", "qwen3-vl"}) {
+    write_synthetic_checkpoint(synth_preset_config("tiny", arch), {DType::kBF16, 1}, dir.file(arch));
+    expect_round_trip(load_graph(dir.file(arch)));
+  }
+}
+
+// h -> loop 3 x (h + linear(h)) -> out, with the iteration's hidden state also yielded per iteration.
+Graph residual_loop_graph(const std::vector<float>& weight, int64_t bound) {
+  Graph g;
+  g.add_weight("w", WeightRef{DType::kF32, {2, 2}, std::as_bytes(std::span(weight))});
+  GraphBuilder b(g);
+  const ValueId x = b.input("x", {DType::kF32, {kSeqDim, 2}});
+  const ValueId w = b.weight("w");
+  const auto args = b.begin_loop({x}, bound, {{"recipe", std::string("fixed:3")}}, "loop");
+  const ValueId next = b.add(args[0], b.linear(args[0], w, kNoValue, "body.proj"), "body.out");
+  b.mark(next, "body");
+  const ValueId loop = b.end_loop({next, next});
+  g.outputs().emplace_back("final", b.loop_result(loop, 0, "final"));
+  g.outputs().emplace_back("per_iteration", b.loop_result(loop, 1, "per_iteration"));
+  verify_graph(g);
+  return g;
+}
+
+TEST(GraphText, LoopGraphRoundTripsWithItsRegion) {
+  const std::vector<float> w = {0.5f, 0.0f, 0.25f, 1.0f};
+  const Graph g = residual_loop_graph(w, 3);
+  const std::string text = print_graph(g);
+  EXPECT_NE(text.find("loop(%0) {bound = 3, carried = 1, recipe = \"fixed:3\"}"), std::string::npos) << text;
+  EXPECT_NE(text.find("  yield("), std::string::npos);
+  expect_round_trip(g);
+}
+
+TEST(Interpreter, LoopRunsTheBodyBoundTimesAndStacksPerIterationOutputs) {
+  const std::vector<float> w = {0.5f, 0.0f, 0.25f, 1.0f};
+  const Graph g = residual_loop_graph(w, 3);
+  RunOptions options;
+  options.mark_all = true;
+  const auto out = Interpreter(g).run({{"x", HostTensor::floats({1, 2}, {1.0f, 2.0f})}}, options);
+  // Hand-unrolled: h + h W^T with W = [[0.5, 0], [0.25, 1]]: (a, b) -> (1.5a, 0.25a + 2b).
+  std::vector<float> h = {1.0f, 2.0f};
+  std::vector<float> stacked;
+  for (int i = 0; i < 3; ++i) {
+    h = {1.5f * h[0], 0.25f * h[0] + 2.0f * h[1]};
+    stacked.insert(stacked.end(), h.begin(), h.end());
+  }
+  EXPECT_EQ(out.at("final").f32, h);
+  EXPECT_EQ(out.at("per_iteration").shape, (std::vector<int64_t>{3, 1, 2}));
+  EXPECT_EQ(out.at("per_iteration").f32, stacked);
+  EXPECT_EQ(out.at("body.iter2").f32, std::vector<float>(stacked.begin() + 2, stacked.begin() + 4));
+}
+
+TEST(GraphVerifier, RejectsBrokenGraphs) {
+  const std::vector<float> w = {0.5f, 0.0f, 0.25f, 1.0f};
+  const std::string good = print_graph(residual_loop_graph(w, 3));
+  struct Case {
+    std::string from, to, expected;
+  };
+  const std::vector<Case> cases = {
+      {"add(%3, %5)", "add(%3, %7)", "is not defined"},                       // use before definition
+      {": f32[S, 2] \"body.out\"", ": f32[S, 3] \"body.out\"", "declared type f32[S, 3]"},
+      {"bound = 3", "bound = 0", "bound must be at least 1"},
+      {"weight @w : f32[2, 2]", "weight @w : f32[2, 3]", "weight @w is f32[2, 2]"},
+      {"weight @w", "weight @missing", "not in the weight table"},
+      {"  yield(%6, %6)\n", "", "must end with yield"},
+      {"output \"final\" = %7", "output \"final\" = %6", "not defined at top level"},
+      {"carried = 1", "carried = 2", "carried does not match"},
+  };
+  for (const Case& c : cases) {
+    std::string text = good;
+    const size_t at = text.find(c.from);
+    ASSERT_NE(at, std::string::npos) << c.from << " in\n" << text;
+    text.replace(at, c.from.size(), c.to);
+    Graph g;
+    g.add_weight("w", WeightRef{DType::kF32, {2, 2}, std::as_bytes(std::span(w))});
+    try {
+      parse_graph(text, g);
+      verify_graph(g);
+      ADD_FAILURE() << "accepted: " << c.from << " -> " << c.to;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(c.expected), std::string::npos) << c.from << ": " << e.what();
+    }
+  }
+}
+
+TEST(GraphText, ParserErrorsNameTheLine) {
+  Graph g;
+  try {
+    parse_graph("loopvla.graph 1\nseq_bound = 8\n%0 = frobnicate() : f32[S]\n", g);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("line 3: unknown op 'frobnicate'"), std::string::npos) << e.what();
+  }
+  Graph h;
+  EXPECT_THROW(parse_graph("loopvla.graph 2\n", h), InputError);
+  Graph k;
+  EXPECT_THROW(parse_graph("loopvla.graph 1\n%0 = input() {name = \"x\"} : q9[S]\n", k), InputError);
+}
+
+TEST(Passes, DeadCodeEliminationDropsUnusedNodesAndWeights) {
+  Graph g = load_graph(test::data_path("hf-tiny/qwen2"));
+  g.outputs().erase(g.outputs().begin() + 1);  // drop logits: lm_head becomes dead
+  const size_t weights_before = g.weights().size();
+  PassManager pm;
+  pm.add(find_pass("dce"));
+  pm.run(g, PassOptions{});
+  EXPECT_EQ(g.weights().size(), weights_before - 1);
+  EXPECT_EQ(g.find_weight("lm_head.weight"), nullptr);
+  for (ValueId id : g.top()) EXPECT_NE(g.node(id).name, "lm_head");
+  EXPECT_THROW(find_pass("nope"), InputError);
+}
+
+TEST(Interpreter, BadInputsAreNamed) {
+  const Graph g = load_graph(test::data_path("hf-tiny/qwen3"));
+  const Interpreter interp(g);
+  auto run_with = [&](std::map<std::string, HostTensor> inputs) -> std::string {
+    try {
+      complete_inputs(g, inputs);
+      interp.run(inputs, {});
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "(no error)";
+  };
+  EXPECT_NE(run_with({{"input_ids", HostTensor::ints({2}, {1, 99})}}).find("token id 99 at position 1 is outside the vocabulary of 13"), std::string::npos);
+  EXPECT_NE(run_with({}).find("'input_ids' must be given"), std::string::npos);
+  EXPECT_NE(run_with({{"input_ids", HostTensor::ints({17}, std::vector<int64_t>(17, 1))}}).find("sequence length 17 is outside 1..16"), std::string::npos);
+  EXPECT_NE(run_with({{"input_ids", HostTensor::ints({2}, {1, 2})}, {"position_ids", HostTensor::ints({3}, {0, 1, 2})}}).find("sequence length 3"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace loopvla

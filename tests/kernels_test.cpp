@@ -1,0 +1,121 @@
+// Fast kernels against the scalar reference on odd sizes. Tolerance: the fast path accumulates in
+// float (blocked), the reference in double, so results agree to a few float ulps of the sums:
+// 2e-6 relative to the largest magnitude of the row.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "runtime/kernels.h"
+#include "runtime/random.h"
+
+namespace loopvla {
+namespace {
+
+std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f) {
+  SplitMix64 rng(seed);
+  std::vector<float> v(n);
+  for (float& x : v) x = scale * rng.uniform_pm1();
+  return v;
+}
+
+double max_relative_to_scale(const std::vector<float>& a, const std::vector<float>& b) {
+  double scale = 1e-30, worst = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    scale = std::max(scale, static_cast<double>(std::abs(b[i])));
+    worst = std::max(worst, static_cast<double>(std::abs(a[i] - b[i])));
+  }
+  return worst / scale;
+}
+
+TEST(Kernels, LinearFastMatchesReferenceOnOddSizes) {
+  for (int64_t rows : {1, 3, 17, 255}) {
+    for (int64_t in : {1, 3, 17, 255}) {
+      for (int64_t out : {1, 5, 33}) {
+        const auto x = random_values(static_cast<size_t>(rows * in), 1);
+        const auto w = random_values(static_cast<size_t>(out * in), 2);
+        const auto bias = random_values(static_cast<size_t>(out), 3);
+        std::vector<float> fast(static_cast<size_t>(rows * out)), ref(fast.size());
+        kernels::linear(kernels::Mode::kFast, x.data(), rows, in, w.data(), out, bias.data(), fast.data());
+        kernels::linear(kernels::Mode::kReference, x.data(), rows, in, w.data(), out, bias.data(), ref.data());
+        EXPECT_LE(max_relative_to_scale(fast, ref), 2e-6) << rows << "x" << in << "x" << out;
+      }
+    }
+  }
+}
+
+TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
+  struct Shape { int64_t seq, q_heads, kv_heads, dim; };
+  for (const Shape s : {Shape{1, 1, 1, 2}, Shape{3, 4, 2, 6}, Shape{17, 6, 3, 8}, Shape{255, 8, 2, 16}}) {
+    for (const auto mask : {kernels::MaskKind::kCausal, kernels::MaskKind::kNone}) {
+      const auto q = random_values(static_cast<size_t>(s.seq * s.q_heads * s.dim), 4, 2.0f);
+      const auto k = random_values(static_cast<size_t>(s.seq * s.kv_heads * s.dim), 5, 2.0f);
+      const auto v = random_values(static_cast<size_t>(s.seq * s.kv_heads * s.dim), 6);
+      std::vector<float> fast(static_cast<size_t>(s.seq * s.q_heads * s.dim)), ref(fast.size());
+      const float scale = 1.0f / std::sqrt(static_cast<float>(s.dim));
+      kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), s.seq, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, fast.data());
+      kernels::attention(kernels::Mode::kReference, q.data(), k.data(), v.data(), s.seq, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, ref.data());
+      EXPECT_LE(max_relative_to_scale(fast, ref), 2e-6) << s.seq << " tokens";
+    }
+  }
+}
+
+TEST(Kernels, CausalAttentionFirstTokenSeesOnlyItself) {
+  const std::vector<float> q = {1, 0, 5, 5}, k = {1, 0, 3, 3}, v = {7, 8, -1, -2};
+  std::vector<float> out(4);
+  kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 2, 1, 1, 2, 2, 1.0f, kernels::MaskKind::kCausal, out.data());
+  EXPECT_FLOAT_EQ(out[0], 7.0f);
+  EXPECT_FLOAT_EQ(out[1], 8.0f);
+}
+
+TEST(Kernels, RmsNormMatchesDefinition) {
+  const std::vector<float> x = {3, -4, 0, 0}, gamma = {1, 2, 3, 4};
+  std::vector<float> y(4);
+  kernels::rms_norm(x.data(), 1, 4, gamma.data(), 0.0, y.data());
+  // rms = sqrt((9 + 16) / 4) = 2.5
+  EXPECT_FLOAT_EQ(y[0], 3 / 2.5f);
+  EXPECT_FLOAT_EQ(y[1], 2 * -4 / 2.5f);
+}
+
+TEST(Kernels, RopeRotatesPairsByPositionTimesFrequency) {
+  kernels::RopeParams p;
+  p.theta = 100.0;
+  p.head_dim = 4;
+  const int64_t positions[] = {0, 3};
+  std::vector<float> cos_t(4), sin_t(4);
+  kernels::rope_tables(p, positions, 2, cos_t.data(), sin_t.data());
+  // Pair 1 frequency: 100^(-2/4) = 0.1; position 3 -> angle 0.3.
+  EXPECT_FLOAT_EQ(cos_t[2 + 1], static_cast<float>(std::cos(0.3)));
+  EXPECT_FLOAT_EQ(sin_t[2 + 0], static_cast<float>(std::sin(3.0)));
+  std::vector<float> x = {1, 2, 3, 4, 1, 2, 3, 4};  // [seq 2, heads 1, dim 4]
+  kernels::rope_apply(x.data(), 2, 1, 4, cos_t.data(), sin_t.data());
+  EXPECT_FLOAT_EQ(x[0], 1.0f);  // position 0 is the identity
+  EXPECT_FLOAT_EQ(x[4 + 0], static_cast<float>(1 * std::cos(3.0) - 3 * std::sin(3.0)));
+  EXPECT_FLOAT_EQ(x[4 + 2], static_cast<float>(3 * std::cos(3.0) + 1 * std::sin(3.0)));
+}
+
+TEST(Kernels, InterleavedMropeAssignsPairsRoundRobin) {
+  kernels::RopeParams p;
+  p.theta = 10000.0;
+  p.head_dim = 12;  // 6 pairs, sections t 2, h 2, w 2: pairs t h w t h w
+  p.mrope_section = {2, 2, 2};
+  p.mrope_interleaved = true;
+  const int64_t positions[] = {5, 7, 11};  // one token: t=5, h=7, w=11
+  std::vector<float> cos_t(6), sin_t(6);
+  kernels::rope_tables(p, positions, 1, cos_t.data(), sin_t.data());
+  const auto inv = kernels::rope_inverse_frequencies(p);
+  const int64_t axis_pos[] = {5, 7, 11, 5, 7, 11};
+  for (size_t j = 0; j < 6; ++j) EXPECT_FLOAT_EQ(sin_t[j], static_cast<float>(std::sin(static_cast<double>(axis_pos[j]) * inv[j]))) << j;
+}
+
+TEST(Kernels, ActivationsMatchDefinitions) {
+  const std::vector<float> x = {-3.0f, -0.5f, 0.0f, 0.7f, 4.0f};
+  std::vector<float> y(x.size());
+  kernels::silu(x.data(), y.data(), 5);
+  for (size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(y[i], x[i] / (1 + std::exp(-static_cast<double>(x[i]))), 1e-6);
+  kernels::gelu(x.data(), y.data(), 5);
+  for (size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(y[i], 0.5 * x[i] * (1 + std::erf(x[i] / std::sqrt(2.0))), 1e-6);
+}
+
+}  // namespace
+}  // namespace loopvla
