@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "importer/tensor_io.h"
 #include "tests/test_util.h"
 
 namespace loopvla {
@@ -66,6 +67,55 @@ TEST(Cli, SynthBadDtypeWritesNothing) {
 }
 
 TEST(Cli, HelpExitsZero) { EXPECT_EQ(run_cli("--help").exit_code, 0); }
+
+}  // namespace
+}  // namespace loopvla
+
+namespace loopvla {
+namespace {
+
+TEST(CliRun, MarkAllWritesEveryLayerOutput) {
+  test::ScratchDir dir;
+  const auto r = test::run_cli("run " + test::data_path("hf-tiny/qwen2") + " --tokens 1,2,3 --mark all --outputs logits -o " + dir.file("o.safetensors"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto out = read_tensor_file(dir.file("o.safetensors"));
+  EXPECT_EQ(out.size(), 3u);  // logits, layers.0, layers.1
+  EXPECT_EQ(out.at("layers.1").shape, (std::vector<int64_t>{3, 8}));
+  EXPECT_EQ(out.count("hidden_states"), 0u);
+}
+
+TEST(CliRun, BadInputsExitTwoWithoutOutput) {
+  test::ScratchDir dir;
+  const std::string model = test::data_path("hf-tiny/qwen2");
+  const std::string out = dir.file("o.safetensors");
+  struct Case {
+    std::string args, expected;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"--tokens 1,2,x", "'x' is not an integer"},
+           {"--tokens 1,500", "outside the vocabulary of 12"},
+           {"--tokens 1 --outputs nope", "no output 'nope'"},
+           {"--tokens 1 --kernels gpu", "--kernels must be fast or reference"},
+           {"--tokens 1 --mark some", "--mark accepts only 'all'"},
+           {"", "exactly one of --inputs and --tokens"},
+           {"--inputs /nonexistent.safetensors", "/nonexistent.safetensors: cannot open"},
+       }) {
+    const auto r = test::run_cli("run " + model + " " + c.args + " -o " + out);
+    EXPECT_EQ(r.exit_code, 2) << c.args;
+    EXPECT_NE(r.output.find(c.expected), std::string::npos) << c.args << ": " << r.output;
+    EXPECT_FALSE(std::filesystem::exists(out)) << c.args;
+  }
+}
+
+TEST(CliPrint, PassesPrintAfterAndTimes) {
+  const auto r = test::run_cli("print " + test::data_path("hf-tiny/qwen3") + " --passes dce --print-after dce --time-passes");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("// ----- after dce -----"), std::string::npos);
+  EXPECT_NE(r.output.find("// pass dce: "), std::string::npos);
+  EXPECT_NE(r.output.find("rope(%"), std::string::npos);
+  EXPECT_NE(r.output.find("weight @model.layers.1.self_attn.q_norm.weight : f32[6]"), std::string::npos);
+  EXPECT_EQ(test::run_cli("print " + test::data_path("hf-tiny/qwen3") + " --passes fold_everything").exit_code, 2);
+}
 
 }  // namespace
 }  // namespace loopvla
