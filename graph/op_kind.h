@@ -16,25 +16,42 @@ enum class OpKind : uint8_t {
   kEmbed,      // (table[V,H], ids[S]) -> [S,H]
   kRmsNorm,    // (x[...,D], gamma[D]) {eps} -> x / rms(x) * gamma over the last dim
   kLinear,     // (x[...,K], w[N,K] [, b[N]]) -> x w^T + b
-  kAdd,        // elementwise, same shapes
+  kAdd,        // elementwise; b may also be a trailing-dims vector broadcast over a
   kMul,        // elementwise, same shapes
+  kLayerNorm,  // (x[...,D], gamma[D], beta[D]) {eps}
+  kRelu,
+  kSigmoid,
   kSilu,
   kGelu,       // exact (erf)
   kGeluTanh,   // tanh approximation
   kReshape,    // {shape}: same element count; -1 is the sequence dim S
   kRope,       // (x[S,heads,D], positions[S] or [3,S]) {theta, scaling, mrope_section} rotate-half RoPE
-  kAttention,  // (q[S,Hq,D], k[S,Hkv,D], v[S,Hkv,D]) {scale, mask} -> [S,Hq,D]; GQA when Hq > Hkv
+  kAttention,  // (q[Sq,Hq,D], k[Sk,Hkv,D], v[Sk,Hkv,Dv] [, token_types[S]]) {scale, mask, action_bidirectional}
+               //   -> [Sq,Hq,Dv]; GQA when Hq > Hkv; mask causal | structured (LoopVLA's M) | none
+  // LoopVLA token placement and heads
+  kTokenPositions,    // (ids[S]) {token_ids, count} -> i64[count]: where ids hold any of token_ids, in order
+  kTokenTypes,        // (ids[S]) {action_ids, sufficiency_ids} -> i64[S]: 0 context, 1 action, 2 sufficiency
+  kGatherRows,        // (x[S,H], rows[K]) -> [K,H]
+  kScatterRows,       // (base[S,H], values[K,H], rows[K]) -> base with rows replaced
+  kMeanRows,          // (x[K,H]) -> [H]
+  kLoopIndexEncoding, // (index[]) {dim, base} -> [dim]: sinusoidal PE of iteration n = index + 1
+  kSelectRow,         // (stack[N,...], iteration[]) -> [...]: row iteration-1 (1-based)
   // Structure
-  kLoop,       // region op: (initial carried values) {bound}; body runs `bound` times
-  kLoopResult, // (loop) {index}: one result of a loop
+  kLoop,       // region op: (initial carried values) {bound, carried [, recipe, halting_index]}: the body
+               //   runs `bound` times, or until the halting recipe stops it (s = yield operand halting_index)
+  kLoopResult, // (loop) {index}: a final carried value, or (index >= carried) a per-iteration yield
+               //   stacked over iterations: declared [bound, ...]; at run time one row per iteration run
+  kLoopHalting,// (loop) {field}: p f32[N], remaining f32[N+1], selected_iteration i64[], iterations_run i64[]
   kYield,      // region terminator: the carried values for the next iteration
   kCount
 };
 
 inline constexpr std::string_view kOpKindNames[] = {
-    "input",  "weight", "block_arg", "embed",     "rms_norm",  "linear",  "add",
-    "mul",    "silu",   "gelu",      "gelu_tanh", "reshape",   "rope",    "attention",
-    "loop",   "loop_result", "yield"};
+    "input",          "weight",      "block_arg",   "embed",       "rms_norm",    "linear",
+    "add",            "mul",         "layer_norm",  "relu",        "sigmoid",     "silu",
+    "gelu",           "gelu_tanh",   "reshape",     "rope",        "attention",   "token_positions",
+    "token_types",    "gather_rows", "scatter_rows", "mean_rows",  "loop_index_encoding",
+    "select_row",     "loop",        "loop_result", "loop_halting", "yield"};
 static_assert(std::size(kOpKindNames) == static_cast<size_t>(OpKind::kCount),
               "kOpKindNames must name every OpKind");
 

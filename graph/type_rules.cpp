@@ -1,5 +1,7 @@
 #include "graph/type_rules.h"
 
+#include <algorithm>
+
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -84,7 +86,7 @@ Type infer_rope(const Graph& g, const Node& node) {
 }
 
 Type infer_attention(const Graph& g, const Node& node) {
-  expect_operands(node, 3, 3);
+  expect_operands(node, 3, 4);
   const Type& q = operand_type(g, node, 0);
   const Type& k = operand_type(g, node, 1);
   const Type& v = operand_type(g, node, 2);
@@ -92,14 +94,51 @@ Type infer_attention(const Graph& g, const Node& node) {
     expect_f32(node, *t, "q, k and v");
     if (t->rank() != 3) fail(node, "q, k, v must be [S, heads, head_dim]");
   }
-  if (k.dims != std::vector<int64_t>{q.dims[0], k.dims[1], q.dims[2]} || v.dims[0] != q.dims[0] || v.dims[1] != k.dims[1]) {
+  if (k.dims[2] != q.dims[2] || v.dims[0] != k.dims[0] || v.dims[1] != k.dims[1]) {
     fail(node, "k " + type_to_string(k) + " / v " + type_to_string(v) + " do not match q " + type_to_string(q));
   }
   if (q.dims[1] % k.dims[1] != 0) fail(node, "query heads " + std::to_string(q.dims[1]) + " not a multiple of kv heads " + std::to_string(k.dims[1]));
   const std::string& mask = attr_string(node, "mask");
-  if (mask != "causal" && mask != "none") fail(node, "mask '" + mask + "' is not causal or none");
+  if (mask != "causal" && mask != "none" && mask != "structured") fail(node, "mask '" + mask + "' is not causal, structured or none");
+  if (mask != "none" && k.dims[0] != q.dims[0]) fail(node, "a " + mask + " mask needs queries and keys of one sequence");
+  if ((mask == "structured") != (node.operands.size() == 4)) fail(node, "the structured mask (and only it) takes token_types as operand 3");
+  if (mask == "structured") {
+    const Type& types = operand_type(g, node, 3);
+    if (types != Type{DType::kI64, {q.dims[0]}}) fail(node, "token_types must be i64[" + std::to_string(q.dims[0]) + "]");
+    attr_int(node, "action_bidirectional");
+  }
   attr_float(node, "scale");
   return {DType::kF32, {q.dims[0], q.dims[1], v.dims[2]}};
+}
+
+// (ids) -> positions or roles of LoopVLA's special tokens.
+Type infer_token_op(const Graph& g, const Node& node) {
+  expect_operands(node, 1, 1);
+  const Type& ids = operand_type(g, node, 0);
+  if (ids.dtype != DType::kI64 || ids.rank() != 1) fail(node, "ids must be i64[S]");
+  if (node.kind == OpKind::kTokenTypes) {
+    attr_ints(node, "action_ids");
+    attr_ints(node, "sufficiency_ids");
+    return ids;
+  }
+  if (attr_ints(node, "token_ids").empty()) fail(node, "token_ids must not be empty");
+  const int64_t count = attr_int(node, "count");
+  if (count < 1) fail(node, "count must be at least 1");
+  return {DType::kI64, {count}};
+}
+
+Type infer_rows_op(const Graph& g, const Node& node) {
+  const bool scatter = node.kind == OpKind::kScatterRows;
+  expect_operands(node, scatter ? 3 : 2, scatter ? 3 : 2);
+  const Type& x = operand_type(g, node, 0);
+  const Type& rows = operand_type(g, node, scatter ? 2 : 1);
+  expect_f32(node, x, "input");
+  if (x.rank() != 2) fail(node, "input must be [S, H]");
+  if (rows.dtype != DType::kI64 || rows.rank() != 1) fail(node, "row indices must be i64[K]");
+  const Type gathered{DType::kF32, {rows.dims[0], x.dims[1]}};
+  if (!scatter) return gathered;
+  if (operand_type(g, node, 1) != gathered) fail(node, "values must be " + type_to_string(gathered));
+  return x;
 }
 
 Type infer_reshape(const Graph& g, const Node& node) {
@@ -112,6 +151,19 @@ Type infer_reshape(const Graph& g, const Node& node) {
   }
   if (symbolic_count(shape) != symbolic_count(x.dims)) fail(node, "cannot reshape " + type_to_string(x) + " to " + type_to_string({DType::kF32, shape}));
   return {DType::kF32, shape};
+}
+
+// The halting score the recipe reads must be a per-iteration scalar yielded after the carried values.
+void check_halting_attributes(const Graph& g, const Node& loop) {
+  attr_string(loop, "recipe");
+  const int64_t index = attr_int(loop, "halting_index");
+  if (!loop.region || loop.region->nodes.empty()) return;  // the verifier reports the missing body
+  const Node& yield = g.node(loop.region->nodes.back());
+  if (yield.kind != OpKind::kYield) return;
+  if (index < static_cast<int64_t>(loop.operands.size()) || index >= static_cast<int64_t>(yield.operands.size())) {
+    fail(loop, "halting_index must name a per-iteration yield operand");
+  }
+  if (g.node(yield.operands[static_cast<size_t>(index)]).type != Type{DType::kF32, {}}) fail(loop, "the halting score must be f32[]");
 }
 
 Type infer_loop_result(const Graph& g, const Node& node) {
@@ -129,6 +181,18 @@ Type infer_loop_result(const Graph& g, const Node& node) {
   Type t = g.node(yielded[static_cast<size_t>(index)]).type;
   t.dims.insert(t.dims.begin(), attr_int(loop, "bound"));
   return t;
+}
+
+Type infer_loop_halting(const Graph& g, const Node& node) {
+  expect_operands(node, 1, 1);
+  const Node& loop = g.node(node.operands[0]);
+  if (loop.kind != OpKind::kLoop || !loop.attrs.count("recipe")) fail(node, "operand is not a loop with a halting recipe");
+  const int64_t bound = attr_int(loop, "bound");
+  const std::string& field = attr_string(node, "field");
+  if (field == "p") return {DType::kF32, {bound}};
+  if (field == "remaining") return {DType::kF32, {bound + 1}};
+  if (field == "selected_iteration" || field == "iterations_run") return {DType::kI64, {}};
+  fail(node, "field '" + field + "' is not p, remaining, selected_iteration or iterations_run");
 }
 
 }  // namespace
@@ -173,10 +237,29 @@ Type infer_type(const Graph& g, const Node& node) {
       expect_operands(node, 2, 2);
       const Type& a = operand_type(g, node, 0);
       const Type& b = operand_type(g, node, 1);
-      expect_f32(node, a, "operands");
+      expect_f32(node, a, "first operand");
+      if (node.kind == OpKind::kAdd && is_float_dtype(b.dtype) && b.rank() < a.rank() &&
+          std::equal(b.dims.begin(), b.dims.end(), a.dims.end() - b.rank())) {
+        return a;  // broadcast of a trailing-dims tensor (a bias, a positional encoding)
+      }
+      expect_f32(node, b, "second operand");
       if (a != b) fail(node, "operand types differ: " + type_to_string(a) + " vs " + type_to_string(b));
       return a;
     }
+    case OpKind::kLayerNorm: {
+      expect_operands(node, 3, 3);
+      const Type& x = operand_type(g, node, 0);
+      expect_f32(node, x, "input");
+      for (size_t i = 1; i < 3; ++i) {
+        const Type& p = operand_type(g, node, i);
+        expect_float(node, p, "gamma and beta");
+        if (x.rank() < 1 || p.dims != std::vector<int64_t>{x.dims.back()}) fail(node, "gamma/beta " + type_to_string(p) + " do not match input " + type_to_string(x));
+      }
+      if (!(attr_float(node, "eps") > 0)) fail(node, "eps must be positive");
+      return x;
+    }
+    case OpKind::kRelu:
+    case OpKind::kSigmoid:
     case OpKind::kSilu:
     case OpKind::kGelu:
     case OpKind::kGeluTanh: {
@@ -187,9 +270,38 @@ Type infer_type(const Graph& g, const Node& node) {
     case OpKind::kReshape: return infer_reshape(g, node);
     case OpKind::kRope: return infer_rope(g, node);
     case OpKind::kAttention: return infer_attention(g, node);
+    case OpKind::kTokenPositions:
+    case OpKind::kTokenTypes: return infer_token_op(g, node);
+    case OpKind::kGatherRows:
+    case OpKind::kScatterRows: return infer_rows_op(g, node);
+    case OpKind::kMeanRows: {
+      expect_operands(node, 1, 1);
+      const Type& x = operand_type(g, node, 0);
+      expect_f32(node, x, "input");
+      if (x.rank() != 2) fail(node, "input must be [K, H]");
+      return {DType::kF32, {x.dims[1]}};
+    }
+    case OpKind::kLoopIndexEncoding: {
+      expect_operands(node, 1, 1);
+      if (operand_type(g, node, 0) != Type{DType::kI64, {}}) fail(node, "operand must be the loop index i64[]");
+      const int64_t dim = attr_int(node, "dim");
+      if (dim < 2 || dim % 2 != 0) fail(node, "dim must be even and positive");
+      if (!(attr_float(node, "base") > 1)) fail(node, "base must exceed 1");
+      return {DType::kF32, {dim}};
+    }
+    case OpKind::kSelectRow: {
+      expect_operands(node, 2, 2);
+      Type stack = operand_type(g, node, 0);
+      if (stack.rank() < 1 || stack.dims[0] == kSeqDim) fail(node, "first operand must be a stack [N, ...]");
+      if (operand_type(g, node, 1) != Type{DType::kI64, {}}) fail(node, "iteration must be i64[]");
+      stack.dims.erase(stack.dims.begin());
+      return stack;
+    }
+    case OpKind::kLoopHalting: return infer_loop_halting(g, node);
     case OpKind::kLoop: {
       if (node.operands.empty()) fail(node, "needs at least one carried value");
       if (attr_int(node, "bound") < 1) fail(node, "bound must be at least 1");
+      if (node.attrs.count("recipe")) check_halting_attributes(g, node);
       return operand_type(g, node, 0);
     }
     case OpKind::kLoopResult: return infer_loop_result(g, node);

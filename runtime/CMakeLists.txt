@@ -1,5 +1,6 @@
 add_library(loopvla_runtime
   dtype.cpp
+  halting.cpp
   host_tensor.cpp
   kernels_elementwise.cpp
   kernels_fast.cpp

@@ -47,11 +47,41 @@ void rope_tables(const RopeParams& p, const int64_t* positions, int64_t seq, flo
 // Rotate-half RoPE in place on x[seq, heads, head_dim] with tables from rope_tables.
 void rope_apply(float* x, int64_t seq, int64_t heads, int64_t head_dim, const float* cos_t, const float* sin_t);
 
-enum class MaskKind : uint8_t { kNone, kCausal };
+enum class MaskKind : uint8_t { kNone, kCausal, kStructured };
 
-// out[seq, q_heads, v_dim] = softmax(q k^T * scale + mask) v per head; query head h reads kv head
-// h / (q_heads / kv_heads) (grouped-query attention).
-void attention(Mode mode, const float* q, const float* k, const float* v, int64_t seq, int64_t q_heads, int64_t kv_heads,
-               int64_t head_dim, int64_t v_dim, float scale, MaskKind mask, float* out);
+// Token roles for the structured mask (LoopVLA's M).
+inline constexpr int64_t kContextToken = 0;      // text and vision
+inline constexpr int64_t kActionToken = 1;
+inline constexpr int64_t kSufficiencyToken = 2;
+
+struct AttentionMask {
+  MaskKind kind = MaskKind::kCausal;
+  const int64_t* token_types = nullptr;  // [seq], structured only
+  bool action_bidirectional = false;     // structured: action tokens see each other
+};
+
+// Whether query i may attend to key j. Structured: causal, except that sufficiency tokens see every
+// sufficiency token, no other token sees a sufficiency token, and (bidirectional) action tokens see
+// every action token.
+inline bool mask_allows(const AttentionMask& m, int64_t i, int64_t j) {
+  if (m.kind == MaskKind::kNone) return true;
+  if (m.kind == MaskKind::kStructured) {
+    const int64_t ti = m.token_types[i], tj = m.token_types[j];
+    if (tj == kSufficiencyToken) return ti == kSufficiencyToken;
+    if (m.action_bidirectional && ti == kActionToken && tj == kActionToken) return true;
+  }
+  return j <= i;
+}
+
+// out[q_len, q_heads, v_dim] = softmax(q k^T * scale + mask) v per head; query head h reads kv
+// head h / (q_heads / kv_heads) (grouped-query attention). Causal and structured masks need
+// q_len == kv_len; `none` allows cross-attention between different lengths.
+void attention(Mode mode, const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out);
+
+// y = (x - mean) / sqrt(var + eps) * gamma + beta, per row of `dim` elements.
+void layer_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, const float* beta, double eps, float* y);
+void relu(const float* x, float* y, int64_t n);
+void sigmoid(const float* x, float* y, int64_t n);
 
 }  // namespace loopvla::kernels

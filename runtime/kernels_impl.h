@@ -7,14 +7,14 @@ namespace loopvla::kernels {
 
 namespace reference {
 void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t out, const float* bias, float* y);
-void attention(const float* q, const float* k, const float* v, int64_t seq, int64_t q_heads, int64_t kv_heads,
-               int64_t head_dim, int64_t v_dim, float scale, MaskKind mask, float* out);
+void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out);
 }  // namespace reference
 
 namespace fast {
 void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t out, const float* bias, float* y);
-void attention(const float* q, const float* k, const float* v, int64_t seq, int64_t q_heads, int64_t kv_heads,
-               int64_t head_dim, int64_t v_dim, float scale, MaskKind mask, float* out);
+void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out);
 }  // namespace fast
 
 }  // namespace loopvla::kernels

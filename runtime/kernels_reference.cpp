@@ -17,17 +17,17 @@ void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t ou
   }
 }
 
-void attention(const float* q, const float* k, const float* v, int64_t seq, int64_t q_heads, int64_t kv_heads,
-               int64_t head_dim, int64_t v_dim, float scale, MaskKind mask, float* out) {
+void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out) {
   const int64_t group = q_heads / kv_heads;
-  std::vector<double> scores(static_cast<size_t>(seq));
+  std::vector<double> scores(static_cast<size_t>(kv_len));
   for (int64_t h = 0; h < q_heads; ++h) {
     const int64_t kvh = h / group;
-    for (int64_t t = 0; t < seq; ++t) {
+    for (int64_t t = 0; t < q_len; ++t) {
       const float* qt = q + (t * q_heads + h) * head_dim;
-      const int64_t visible = mask == MaskKind::kCausal ? t + 1 : seq;
       double max_score = -std::numeric_limits<double>::infinity();
-      for (int64_t j = 0; j < visible; ++j) {
+      for (int64_t j = 0; j < kv_len; ++j) {
+        if (!mask_allows(mask, t, j)) continue;
         const float* kj = k + (j * kv_heads + kvh) * head_dim;
         double dot = 0;
         for (int64_t d = 0; d < head_dim; ++d) dot += static_cast<double>(qt[d]) * kj[d];
@@ -35,11 +35,15 @@ void attention(const float* q, const float* k, const float* v, int64_t seq, int6
         max_score = std::max(max_score, scores[static_cast<size_t>(j)]);
       }
       double total = 0;
-      for (int64_t j = 0; j < visible; ++j) total += scores[static_cast<size_t>(j)] = std::exp(scores[static_cast<size_t>(j)] - max_score);
+      for (int64_t j = 0; j < kv_len; ++j) {
+        double& s = scores[static_cast<size_t>(j)];
+        s = mask_allows(mask, t, j) ? std::exp(s - max_score) : 0.0;
+        total += s;
+      }
       float* ot = out + (t * q_heads + h) * v_dim;
       for (int64_t d = 0; d < v_dim; ++d) {
         double acc = 0;
-        for (int64_t j = 0; j < visible; ++j) acc += scores[static_cast<size_t>(j)] * v[(j * kv_heads + kvh) * v_dim + d];
+        for (int64_t j = 0; j < kv_len; ++j) acc += scores[static_cast<size_t>(j)] * v[(j * kv_heads + kvh) * v_dim + d];
         ot[d] = static_cast<float>(acc / total);
       }
     }

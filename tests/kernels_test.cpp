@@ -45,17 +45,29 @@ TEST(Kernels, LinearFastMatchesReferenceOnOddSizes) {
 }
 
 TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
-  struct Shape { int64_t seq, q_heads, kv_heads, dim; };
-  for (const Shape s : {Shape{1, 1, 1, 2}, Shape{3, 4, 2, 6}, Shape{17, 6, 3, 8}, Shape{255, 8, 2, 16}}) {
-    for (const auto mask : {kernels::MaskKind::kCausal, kernels::MaskKind::kNone}) {
-      const auto q = random_values(static_cast<size_t>(s.seq * s.q_heads * s.dim), 4, 2.0f);
-      const auto k = random_values(static_cast<size_t>(s.seq * s.kv_heads * s.dim), 5, 2.0f);
-      const auto v = random_values(static_cast<size_t>(s.seq * s.kv_heads * s.dim), 6);
-      std::vector<float> fast(static_cast<size_t>(s.seq * s.q_heads * s.dim)), ref(fast.size());
+  struct Shape { int64_t q_len, kv_len, q_heads, kv_heads, dim; };
+  for (const Shape s : {Shape{1, 1, 1, 1, 2}, Shape{3, 3, 4, 2, 6}, Shape{17, 17, 6, 3, 8}, Shape{255, 255, 8, 2, 16}, Shape{3, 17, 4, 4, 8}}) {
+    // Token roles for the structured mask: context..., action x4, sufficiency x3 at the end.
+    std::vector<int64_t> types(static_cast<size_t>(s.q_len), kernels::kContextToken);
+    for (int64_t i = 0; i < s.q_len; ++i) {
+      if (i >= s.q_len - 3) types[static_cast<size_t>(i)] = kernels::kSufficiencyToken;
+      else if (i >= s.q_len - 7) types[static_cast<size_t>(i)] = kernels::kActionToken;
+    }
+    std::vector<kernels::AttentionMask> masks = {{kernels::MaskKind::kNone, nullptr, false}};
+    if (s.q_len == s.kv_len) {
+      masks.push_back({kernels::MaskKind::kCausal, nullptr, false});
+      masks.push_back({kernels::MaskKind::kStructured, types.data(), false});
+      masks.push_back({kernels::MaskKind::kStructured, types.data(), true});
+    }
+    for (const auto& mask : masks) {
+      const auto q = random_values(static_cast<size_t>(s.q_len * s.q_heads * s.dim), 4, 2.0f);
+      const auto k = random_values(static_cast<size_t>(s.kv_len * s.kv_heads * s.dim), 5, 2.0f);
+      const auto v = random_values(static_cast<size_t>(s.kv_len * s.kv_heads * s.dim), 6);
+      std::vector<float> fast(static_cast<size_t>(s.q_len * s.q_heads * s.dim)), ref(fast.size());
       const float scale = 1.0f / std::sqrt(static_cast<float>(s.dim));
-      kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), s.seq, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, fast.data());
-      kernels::attention(kernels::Mode::kReference, q.data(), k.data(), v.data(), s.seq, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, ref.data());
-      EXPECT_LE(max_relative_to_scale(fast, ref), 2e-6) << s.seq << " tokens";
+      kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, fast.data());
+      kernels::attention(kernels::Mode::kReference, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, ref.data());
+      EXPECT_LE(max_relative_to_scale(fast, ref), 2e-6) << s.q_len << " tokens, mask " << static_cast<int>(mask.kind);
     }
   }
 }
@@ -63,9 +75,27 @@ TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
 TEST(Kernels, CausalAttentionFirstTokenSeesOnlyItself) {
   const std::vector<float> q = {1, 0, 5, 5}, k = {1, 0, 3, 3}, v = {7, 8, -1, -2};
   std::vector<float> out(4);
-  kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 2, 1, 1, 2, 2, 1.0f, kernels::MaskKind::kCausal, out.data());
+  kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 2, 2, 1, 1, 2, 2, 1.0f, {kernels::MaskKind::kCausal, nullptr, false}, out.data());
   EXPECT_FLOAT_EQ(out[0], 7.0f);
   EXPECT_FLOAT_EQ(out[1], 8.0f);
+}
+
+TEST(Kernels, StructuredMaskFollowsLoopVlaRules) {
+  using kernels::kActionToken, kernels::kContextToken, kernels::kSufficiencyToken;
+  // [txt, txt, act, act, suf, suf] and a StarVLA-style [txt, act, txt, suf, suf] layout.
+  const std::vector<int64_t> paper = {kContextToken, kContextToken, kActionToken, kActionToken, kSufficiencyToken, kSufficiencyToken};
+  const kernels::AttentionMask causal_actions{kernels::MaskKind::kStructured, paper.data(), false};
+  const kernels::AttentionMask oft{kernels::MaskKind::kStructured, paper.data(), true};
+  EXPECT_TRUE(mask_allows(causal_actions, 2, 0));   // action sees text
+  EXPECT_FALSE(mask_allows(causal_actions, 2, 3));  // ... not a later action token
+  EXPECT_TRUE(mask_allows(oft, 2, 3));              // unless bidirectional
+  EXPECT_TRUE(mask_allows(causal_actions, 4, 5));   // sufficiency sees every sufficiency token
+  EXPECT_TRUE(mask_allows(causal_actions, 5, 0));   // and everything before it
+  const std::vector<int64_t> star = {kContextToken, kSufficiencyToken, kContextToken, kActionToken};
+  const kernels::AttentionMask m{kernels::MaskKind::kStructured, star.data(), false};
+  EXPECT_FALSE(mask_allows(m, 2, 1));  // no other token sees a sufficiency token
+  EXPECT_FALSE(mask_allows(m, 3, 1));
+  EXPECT_TRUE(mask_allows(m, 1, 1));
 }
 
 TEST(Kernels, RmsNormMatchesDefinition) {

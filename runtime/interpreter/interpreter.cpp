@@ -2,10 +2,13 @@
 
 #include <cmath>
 #include <cstring>
+#include <algorithm>
 #include <functional>
+#include <optional>
 #include <set>
 
 #include "runtime/error.h"
+#include "runtime/halting.h"
 
 namespace loopvla {
 
@@ -166,8 +169,17 @@ class Execution {
                         n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, y.f32.data());
         return;
       }
-      case OpKind::kAdd: return elementwise2(id, kernels::add);
+      case OpKind::kAdd: return run_add(id);
       case OpKind::kMul: return elementwise2(id, kernels::mul);
+      case OpKind::kLayerNorm: {
+        HostTensor& y = fresh(id);
+        const int64_t dim = y.shape.back();
+        kernels::layer_norm(floats(n.operands[0]), y.element_count() / dim, dim, floats(n.operands[1]), floats(n.operands[2]),
+                            attr_float(n, "eps"), y.f32.data());
+        return;
+      }
+      case OpKind::kRelu: return elementwise1(id, kernels::relu);
+      case OpKind::kSigmoid: return elementwise1(id, kernels::sigmoid);
       case OpKind::kSilu: return elementwise1(id, kernels::silu);
       case OpKind::kGelu: return elementwise1(id, kernels::gelu);
       case OpKind::kGeluTanh: return elementwise1(id, kernels::gelu_tanh);
@@ -178,7 +190,29 @@ class Execution {
       }
       case OpKind::kRope: return run_rope(id);
       case OpKind::kAttention: return run_attention(id);
+      case OpKind::kTokenPositions: return run_token_positions(id);
+      case OpKind::kTokenTypes: return run_token_types(id);
+      case OpKind::kGatherRows: return run_gather_rows(id);
+      case OpKind::kScatterRows: return run_scatter_rows(id);
+      case OpKind::kMeanRows: {
+        HostTensor& y = fresh(id);
+        const Type& x = g_.node(n.operands[0]).type;
+        const float* src = floats(n.operands[0]);
+        const int64_t rows = concrete(x)[0], dim = y.shape[0];
+        for (int64_t c = 0; c < dim; ++c) {
+          double sum = 0;
+          for (int64_t r = 0; r < rows; ++r) sum += src[r * dim + c];
+          y.f32[static_cast<size_t>(c)] = static_cast<float>(sum / static_cast<double>(rows));
+        }
+        return;
+      }
+      case OpKind::kLoopIndexEncoding: return run_loop_index_encoding(id);
+      case OpKind::kSelectRow: return run_select_row(id);
       case OpKind::kLoop: return run_loop(id);
+      case OpKind::kLoopHalting: {
+        values_[static_cast<size_t>(id)] = halting_results_.at(n.operands[0]).at(attr_string(n, "field"));
+        return;
+      }
       case OpKind::kLoopResult: {
         values_[static_cast<size_t>(id)] = loop_results_.at(n.operands[0]).at(static_cast<size_t>(attr_int(n, "index")));
         return;
@@ -228,12 +262,106 @@ class Execution {
 
   void run_attention(ValueId id) {
     const Node& n = g_.node(id);
-    const Type& q = g_.node(n.operands[0]).type;
-    const Type& k = g_.node(n.operands[1]).type;
+    const std::vector<int64_t> q = concrete(g_.node(n.operands[0]).type);
+    const std::vector<int64_t> k = concrete(g_.node(n.operands[1]).type);
     HostTensor& y = fresh(id);
-    const kernels::MaskKind mask = attr_string(n, "mask") == "causal" ? kernels::MaskKind::kCausal : kernels::MaskKind::kNone;
-    kernels::attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), seq_, q.dims[1], k.dims[1],
-                       q.dims[2], y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data());
+    const std::string& kind = attr_string(n, "mask");
+    kernels::AttentionMask mask;
+    mask.kind = kind == "causal" ? kernels::MaskKind::kCausal : kind == "structured" ? kernels::MaskKind::kStructured : kernels::MaskKind::kNone;
+    if (mask.kind == kernels::MaskKind::kStructured) {
+      mask.token_types = value(n.operands[3]).i64.data();
+      mask.action_bidirectional = attr_int(n, "action_bidirectional") != 0;
+    }
+    kernels::attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), q[0], k[0], q[1], k[1], q[2],
+                       y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data());
+  }
+
+  // a + b, where b is either the same shape or a trailing-dims tensor repeated over a's rows.
+  void run_add(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    const Type& b = g_.node(n.operands[1]).type;
+    const float* pa = floats(n.operands[0]);
+    const float* pb = floats(n.operands[1]);
+    int64_t b_count = 1;
+    for (int64_t d : concrete(b)) b_count *= d;
+    for (int64_t start = 0; start < y.element_count(); start += b_count) kernels::add(pa + start, pb, y.f32.data() + start, b_count);
+  }
+
+  void run_token_positions(ValueId id) {
+    const Node& n = g_.node(id);
+    const auto& wanted = attr_ints(n, "token_ids");
+    const int64_t count = attr_int(n, "count");
+    const auto& ids = value(n.operands[0]).i64;
+    std::vector<int64_t> rows;
+    for (size_t i = 0; i < ids.size(); ++i) {
+      if (std::find(wanted.begin(), wanted.end(), ids[i]) != wanted.end()) rows.push_back(static_cast<int64_t>(i));
+    }
+    if (static_cast<int64_t>(rows.size()) != count) {
+      std::string list;
+      for (int64_t t : wanted) list += (list.empty() ? "" : ",") + std::to_string(t);
+      throw InputError("input_ids hold " + std::to_string(rows.size()) + " tokens with id " + list + " (" + n.name + ") but the model needs exactly " + std::to_string(count));
+    }
+    values_[static_cast<size_t>(id)] = HostTensor::ints({count}, std::move(rows));
+  }
+
+  void run_token_types(ValueId id) {
+    const Node& n = g_.node(id);
+    const auto& action = attr_ints(n, "action_ids");
+    const auto& sufficiency = attr_ints(n, "sufficiency_ids");
+    const auto& ids = value(n.operands[0]).i64;
+    std::vector<int64_t> types(ids.size(), kernels::kContextToken);
+    for (size_t i = 0; i < ids.size(); ++i) {
+      if (std::find(action.begin(), action.end(), ids[i]) != action.end()) types[i] = kernels::kActionToken;
+      if (std::find(sufficiency.begin(), sufficiency.end(), ids[i]) != sufficiency.end()) types[i] = kernels::kSufficiencyToken;
+    }
+    values_[static_cast<size_t>(id)] = HostTensor::ints({static_cast<int64_t>(ids.size())}, std::move(types));
+  }
+
+  void run_gather_rows(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    const int64_t width = y.shape[1];
+    const float* src = floats(n.operands[0]);
+    const auto& rows = value(n.operands[1]).i64;
+    for (size_t r = 0; r < rows.size(); ++r) std::memcpy(y.f32.data() + r * width, src + rows[r] * width, width * sizeof(float));
+  }
+
+  void run_scatter_rows(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    const int64_t width = y.shape[1];
+    std::memcpy(y.f32.data(), floats(n.operands[0]), y.f32.size() * sizeof(float));
+    const float* values = floats(n.operands[1]);
+    const auto& rows = value(n.operands[2]).i64;
+    for (size_t r = 0; r < rows.size(); ++r) {
+      if (rows[r] < 0 || rows[r] >= y.shape[0]) throw InputError(n.name + ": row " + std::to_string(rows[r]) + " is outside the sequence");
+      std::memcpy(y.f32.data() + rows[r] * width, values + r * width, width * sizeof(float));
+    }
+  }
+
+  // PE(n)[2i] = sin(n / base^(2i/dim)), PE(n)[2i+1] = cos(n / base^(2i/dim)), n = index + 1.
+  void run_loop_index_encoding(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    const double iteration = static_cast<double>(value(n.operands[0]).i64.at(0) + 1);
+    const int64_t dim = y.shape[0];
+    const double base = attr_float(n, "base");
+    for (int64_t i = 0; i < dim / 2; ++i) {
+      const double angle = iteration / std::pow(base, static_cast<double>(2 * i) / static_cast<double>(dim));
+      y.f32[static_cast<size_t>(2 * i)] = static_cast<float>(std::sin(angle));
+      y.f32[static_cast<size_t>(2 * i + 1)] = static_cast<float>(std::cos(angle));
+    }
+  }
+
+  void run_select_row(ValueId id) {
+    const Node& n = g_.node(id);
+    const HostTensor& stack = value(n.operands[0]);
+    const int64_t iteration = value(n.operands[1]).i64.at(0);
+    if (iteration < 1 || iteration > stack.shape[0]) throw std::logic_error(n.name + ": iteration outside the stack");
+    HostTensor& y = fresh(id);
+    const size_t width = y.f32.size();
+    std::memcpy(y.f32.data(), stack.f32.data() + static_cast<size_t>(iteration - 1) * width, width * sizeof(float));
   }
 
   void run_loop(ValueId id) {
@@ -241,6 +369,10 @@ class Execution {
     const Region& body = *n.region;
     const size_t carried = n.operands.size();
     const int64_t bound = attr_int(n, "bound");
+    std::optional<HaltingState> halting;
+    if (n.attrs.count("recipe")) {
+      halting.emplace(HaltingRecipe::parse(options_.recipe.empty() ? attr_string(n, "recipe") : options_.recipe, bound), bound);
+    }
     for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = value(n.operands[i]);
     const Node& yield = g_.node(body.nodes.back());
     std::vector<std::vector<HostTensor>> per_iteration(yield.operands.size() - carried);
@@ -251,11 +383,27 @@ class Execution {
       std::vector<HostTensor> next;
       for (size_t i = 0; i < carried; ++i) next.push_back(value(yield.operands[i]));
       for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = std::move(next[i]);
+      if (halting) {
+        halting->push(value(yield.operands[static_cast<size_t>(attr_int(n, "halting_index"))]).f32.at(0));
+        if (halting->should_stop()) break;
+      }
     }
     std::vector<HostTensor>& results = loop_results_[id];
     for (size_t i = 0; i < carried; ++i) results.push_back(value(body.args[i]));
     for (auto& stack : per_iteration) results.push_back(stack_tensors(stack));
     values_[static_cast<size_t>(id)] = results.front();
+    if (halting) record_halting(id, *halting);
+  }
+
+  void record_halting(ValueId loop, const HaltingState& h) {
+    auto to_floats = [](const std::vector<double>& v) {
+      return HostTensor::floats({static_cast<int64_t>(v.size())}, std::vector<float>(v.begin(), v.end()));
+    };
+    auto& fields = halting_results_[loop];
+    fields["p"] = to_floats(h.p());
+    fields["remaining"] = to_floats(h.remaining());
+    fields["selected_iteration"] = HostTensor::ints({}, {h.selected()});
+    fields["iterations_run"] = HostTensor::ints({}, {h.iterations()});
   }
 
   static HostTensor stack_tensors(const std::vector<HostTensor>& parts) {
@@ -275,6 +423,7 @@ class Execution {
   const RunOptions& options_;
   std::vector<HostTensor> values_;
   std::map<ValueId, std::vector<HostTensor>> loop_results_;
+  std::map<ValueId, std::map<std::string, HostTensor>> halting_results_;
   std::map<std::string, HostTensor> marks_;
   int64_t seq_ = 0;
 };

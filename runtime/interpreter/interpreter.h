@@ -15,6 +15,7 @@ namespace loopvla {
 struct RunOptions {
   kernels::Mode mode = kernels::Mode::kFast;
   bool mark_all = false;  // also return every value marked for bisection, under its mark label
+  std::string recipe;     // overrides every halting loop's recipe when not empty
 };
 
 class Interpreter {

@@ -1,0 +1,92 @@
+#include "runtime/halting.h"
+
+#include <algorithm>
+#include <stdexcept>
+#include <cstdio>
+
+#include "runtime/error.h"
+
+namespace loopvla {
+
+HaltingRecipe HaltingRecipe::parse(const std::string& text, int64_t bound) {
+  HaltingRecipe r;
+  auto number_after = [&](size_t at) -> std::string { return text.substr(at); };
+  try {
+    if (text == "optimal") {
+      r.kind = Kind::kOptimal;
+    } else if (text.rfind("fixed:", 0) == 0) {
+      r.kind = Kind::kFixed;
+      size_t used = 0;
+      const std::string k = number_after(6);
+      r.fixed_iteration = std::stoll(k, &used);
+      if (used != k.size()) throw std::invalid_argument(k);
+      if (r.fixed_iteration < 1 || r.fixed_iteration > bound) {
+        throw InputError("recipe '" + text + "': k must be within 1.." + std::to_string(bound) + " (the loop's iterations)");
+      }
+    } else if (text == "adaptive" || text.rfind("adaptive:", 0) == 0) {
+      r.kind = Kind::kAdaptive;
+      if (text != "adaptive") {
+        size_t used = 0;
+        const std::string t = number_after(9);
+        r.theta = std::stod(t, &used);
+        if (used != t.size()) throw std::invalid_argument(t);
+      }
+      if (!(r.theta > 0.0 && r.theta <= 1.0)) throw InputError("recipe '" + text + "': θ must be in (0, 1]");
+    } else {
+      throw std::invalid_argument(text);
+    }
+  } catch (const std::invalid_argument&) {
+    throw InputError("recipe '" + text + "' is not fixed:K, optimal or adaptive:THETA");
+  } catch (const std::out_of_range&) {
+    throw InputError("recipe '" + text + "': number out of range");
+  }
+  return r;
+}
+
+std::string HaltingRecipe::to_string() const {
+  switch (kind) {
+    case Kind::kFixed: return "fixed:" + std::to_string(fixed_iteration);
+    case Kind::kOptimal: return "optimal";
+    case Kind::kAdaptive: {
+      char buf[48];
+      std::snprintf(buf, sizeof buf, "adaptive:%.17g", theta);
+      return buf;
+    }
+  }
+  return "?";
+}
+
+HaltingState::HaltingState(HaltingRecipe recipe, int64_t bound) : recipe_(recipe), bound_(bound), r_{1.0} {}
+
+void HaltingState::push(double s) {
+  s = std::clamp(s, 0.0, 1.0);
+  const double r = r_.back();
+  s_.push_back(s);
+  p_.push_back(s * r);
+  r_.push_back(r * (1.0 - s));
+}
+
+bool HaltingState::should_stop() const {
+  const int64_t n = iterations();
+  if (n >= bound_) return true;
+  switch (recipe_.kind) {
+    case HaltingRecipe::Kind::kFixed: return n >= recipe_.fixed_iteration;
+    case HaltingRecipe::Kind::kOptimal: return false;
+    case HaltingRecipe::Kind::kAdaptive: {
+      if (n == 0) return false;
+      double cumulative = 0;  // the paper's sum of p(1..n); equals 1 - r(n+1) up to rounding
+      for (double p : p_) cumulative += p;
+      const double best = *std::max_element(p_.begin(), p_.end());
+      return cumulative >= recipe_.theta || best >= r_.back();
+    }
+  }
+  return true;
+}
+
+int64_t HaltingState::selected() const {
+  if (recipe_.kind == HaltingRecipe::Kind::kFixed) return std::min(recipe_.fixed_iteration, iterations());
+  if (p_.empty()) return 0;
+  return static_cast<int64_t>(std::max_element(p_.begin(), p_.end()) - p_.begin()) + 1;
+}
+
+}  // namespace loopvla
