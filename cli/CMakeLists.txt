@@ -1,5 +1,6 @@
 add_executable(loopvla
   main.cpp
+  cmd_convert.cpp
   cmd_inspect.cpp
   cmd_run.cpp
   cmd_synth.cpp

@@ -42,7 +42,7 @@ std::vector<std::string> split_names(const std::string& text) {
 
 Command add_run(CLI::App& app) {
   struct Args {
-    std::string model, inputs, tokens, out, outputs, mark, kernels = "fast";
+    std::string model, inputs, tokens, out, outputs, mark, recipe, kernels = "fast";
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("run", "Run a model on inputs with the reference interpreter");
@@ -53,6 +53,7 @@ Command add_run(CLI::App& app) {
   sub->add_option("--outputs", args->outputs, "comma-separated outputs to keep (default: all)");
   sub->add_option("--mark", args->mark, "'all': also write every layer's output, named by layer");
   sub->add_option("--kernels", args->kernels, "fast | reference (the scalar oracle)")->capture_default_str();
+  sub->add_option("--recipe", args->recipe, "halting recipe for loop models: fixed:K | optimal | adaptive:THETA");
   return [args] {
     if (args->inputs.empty() == args->tokens.empty()) throw InputError("give exactly one of --inputs and --tokens");
     if (!args->mark.empty() && args->mark != "all") throw InputError("--mark accepts only 'all'");
@@ -69,6 +70,7 @@ Command add_run(CLI::App& app) {
     RunOptions options;
     options.mode = args->kernels == "fast" ? kernels::Mode::kFast : kernels::Mode::kReference;
     options.mark_all = args->mark == "all";
+    options.recipe = args->recipe;
     auto outputs = Interpreter(graph).run(inputs, options);
     if (!args->outputs.empty()) {
       std::map<std::string, HostTensor> kept;

@@ -13,5 +13,6 @@ Command add_inspect(CLI::App& app);
 Command add_synth(CLI::App& app);
 Command add_run(CLI::App& app);
 Command add_print(CLI::App& app);
+Command add_convert(CLI::App& app);
 
 }  // namespace loopvla::cli

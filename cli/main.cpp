@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   add(loopvla::cli::add_synth);
   add(loopvla::cli::add_run);
   add(loopvla::cli::add_print);
+  add(loopvla::cli::add_convert);
 
   try {
     app.parse(argc, argv);
@@ -37,6 +38,9 @@ int main(int argc, char** argv) {
   } catch (const loopvla::InputError& e) {
     std::cerr << "loopvla: error: " << e.what() << "\n";
     return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "loopvla: internal error (please report): " << e.what() << "\n";
+    return 70;
   }
   return 2;
 }

@@ -1,12 +1,14 @@
 #include "graph/builder.h"
 
+#include <algorithm>
+
 #include "graph/type_rules.h"
 #include "runtime/error.h"
 
 namespace loopvla {
 
 GraphBuilder::GraphBuilder(Graph& graph) : g_(graph) {
-  blocks_.push_back(&g_.top());
+  frames_.push_back({&g_.top(), -1, kNoValue});
   for (ValueId id : g_.top()) {
     if (g_.node(id).kind == OpKind::kWeight) weight_nodes_[attr_string(g_.node(id), "name")] = id;
   }
@@ -15,8 +17,61 @@ GraphBuilder::GraphBuilder(Graph& graph) : g_(graph) {
 ValueId GraphBuilder::append(Node node) {
   node.type = infer_type(g_, node);
   const ValueId id = g_.add_node(std::move(node));
-  blocks_.back()->push_back(id);
+  place(id);
   return id;
+}
+
+void GraphBuilder::place(ValueId id) {
+  if (frames_.size() == 1) return place_top(id);
+  frames_.back().block->push_back(id);
+}
+
+// A weight first defined after a loop must move before it once the loop's body uses it.
+void GraphBuilder::hoist_before_open_loop(ValueId weight) {
+  if (frames_.size() == 1) return;
+  auto& top = g_.top();
+  const auto loop_at = std::find(top.begin(), top.end(), frames_[1].loop);
+  const auto weight_at = std::find(top.begin(), top.end(), weight);
+  if (loop_at == top.end() || weight_at == top.end() || weight_at < loop_at) return;
+  top.erase(weight_at);
+  top.insert(std::find(top.begin(), top.end(), frames_[1].loop), weight);
+}
+
+void GraphBuilder::place_top(ValueId id) {
+  Frame& f = frames_.front();
+  if (f.insert_at < 0) {
+    f.block->push_back(id);
+  } else {
+    f.block->insert(f.block->begin() + f.insert_at, id);
+    ++f.insert_at;
+  }
+}
+
+void GraphBuilder::insert_after(ValueId anchor) {
+  auto& top = g_.top();
+  const auto it = std::find(top.begin(), top.end(), anchor);
+  if (it == top.end()) throw std::logic_error("insert_after: anchor is not a top-level node");
+  frames_.front().insert_at = (it - top.begin()) + 1;
+}
+
+void GraphBuilder::append_at_end() { frames_.front().insert_at = -1; }
+
+void GraphBuilder::enter_body(ValueId loop) {
+  Region& body = *g_.node(loop).region;
+  const ValueId yield = body.nodes.back();
+  reopened_yield_operands_ = g_.node(yield).operands;
+  body.nodes.pop_back();  // the yield node stays in the arena, unused
+  frames_.push_back({&body.nodes, -1, loop});
+}
+
+void GraphBuilder::exit_body(const std::vector<ValueId>& extra_yields) {
+  Node y;
+  y.kind = OpKind::kYield;
+  y.type = {DType::kBool, {}};
+  y.operands = reopened_yield_operands_;
+  y.operands.insert(y.operands.end(), extra_yields.begin(), extra_yields.end());
+  frames_.back().block->push_back(g_.add_node(std::move(y)));
+  frames_.pop_back();
 }
 
 ValueId GraphBuilder::input(const std::string& name, Type type) {
@@ -29,7 +84,10 @@ ValueId GraphBuilder::input(const std::string& name, Type type) {
 }
 
 ValueId GraphBuilder::weight(const std::string& name) {
-  if (const auto it = weight_nodes_.find(name); it != weight_nodes_.end()) return it->second;
+  if (const auto it = weight_nodes_.find(name); it != weight_nodes_.end()) {
+    hoist_before_open_loop(it->second);
+    return it->second;
+  }
   const WeightRef* ref = g_.find_weight(name);
   if (ref == nullptr) throw InputError("graph builder: no weight named '" + name + "'");
   Node n;
@@ -37,7 +95,22 @@ ValueId GraphBuilder::weight(const std::string& name) {
   n.type = {ref->dtype, ref->shape};
   n.attrs["name"] = name;
   const ValueId id = g_.add_node(std::move(n));
-  g_.top().push_back(id);  // weights live at top level, before any loop being built
+  // Weights live at top level: at the insertion point there, or before the loop being edited
+  // (a loop being built is appended later, so the end of the top block is before it).
+  if (frames_.size() == 1) {
+    place(id);
+  } else {
+    auto& top = g_.top();
+    Frame& outer = frames_.front();
+    const auto loop_at = std::find(top.begin(), top.end(), frames_[1].loop);
+    if (loop_at == top.end()) {  // a loop under construction: it will be placed at the insertion point
+      place_top(id);
+    } else {
+      const int64_t at = loop_at - top.begin();
+      top.insert(loop_at, id);
+      if (outer.insert_at > at) ++outer.insert_at;
+    }
+  }
   weight_nodes_[name] = id;
   return id;
 }
@@ -93,7 +166,7 @@ std::vector<ValueId> GraphBuilder::begin_loop(const std::vector<ValueId>& carrie
   index.type = {DType::kI64, {}};
   body->args.push_back(g_.add_node(std::move(index)));
   open_loops_.push_back(id);
-  blocks_.push_back(&body->nodes);
+  frames_.push_back({&body->nodes, -1, id});
   return body->args;
 }
 
@@ -103,11 +176,11 @@ ValueId GraphBuilder::end_loop(const std::vector<ValueId>& yielded) {
   y.kind = OpKind::kYield;
   y.type = {DType::kBool, {}};
   y.operands = yielded;
-  blocks_.back()->push_back(g_.add_node(std::move(y)));
-  blocks_.pop_back();
+  frames_.back().block->push_back(g_.add_node(std::move(y)));
+  frames_.pop_back();
   const ValueId loop = open_loops_.back();
   open_loops_.pop_back();
-  blocks_.back()->push_back(loop);
+  place(loop);
   return loop;
 }
 

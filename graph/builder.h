@@ -37,13 +37,30 @@ class GraphBuilder {
   // Marks a value for `--mark all` under the given label.
   void mark(ValueId value, const std::string& label);
 
+  // Editing an existing graph: new top-level nodes go right after `anchor` (in order) until
+  // append_at_end(); enter_body opens an existing loop's body before its yield, and
+  // exit_body(extra) closes it with the old yield's operands plus `extra`.
+  void insert_after(ValueId anchor);
+  void append_at_end();
+  void enter_body(ValueId loop);
+  void exit_body(const std::vector<ValueId>& extra_yields);
+
  private:
+  struct Frame {
+    std::vector<ValueId>* block;
+    int64_t insert_at;  // -1: append
+    ValueId loop;       // the loop whose body this is, kNoValue at top level
+  };
   ValueId append(Node node);
+  void place(ValueId id);      // into the innermost block
+  void place_top(ValueId id);  // into the top block at its insertion point
+  void hoist_before_open_loop(ValueId weight);
 
   Graph& g_;
-  std::vector<std::vector<ValueId>*> blocks_;  // insertion points, innermost last
+  std::vector<Frame> frames_;  // innermost last
   std::vector<ValueId> open_loops_;
   std::map<std::string, ValueId> weight_nodes_;
+  std::vector<ValueId> reopened_yield_operands_;
 };
 
 }  // namespace loopvla

@@ -34,6 +34,7 @@ enum class OpKind : uint8_t {
   kGatherRows,        // (x[S,H], rows[K]) -> [K,H]
   kScatterRows,       // (base[S,H], values[K,H], rows[K]) -> base with rows replaced
   kMeanRows,          // (x[K,H]) -> [H]
+  kSliceRows,         // (x[K,H]) {start, count} -> [count,H]
   kLoopIndexEncoding, // (index[]) {dim, base} -> [dim]: sinusoidal PE of iteration n = index + 1
   kSelectRow,         // (stack[N,...], iteration[]) -> [...]: row iteration-1 (1-based)
   // Structure
@@ -50,7 +51,7 @@ inline constexpr std::string_view kOpKindNames[] = {
     "input",          "weight",      "block_arg",   "embed",       "rms_norm",    "linear",
     "add",            "mul",         "layer_norm",  "relu",        "sigmoid",     "silu",
     "gelu",           "gelu_tanh",   "reshape",     "rope",        "attention",   "token_positions",
-    "token_types",    "gather_rows", "scatter_rows", "mean_rows",  "loop_index_encoding",
+    "token_types",    "gather_rows", "scatter_rows", "mean_rows",  "slice_rows",  "loop_index_encoding",
     "select_row",     "loop",        "loop_result", "loop_halting", "yield"};
 static_assert(std::size(kOpKindNames) == static_cast<size_t>(OpKind::kCount),
               "kOpKindNames must name every OpKind");

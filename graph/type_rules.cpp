@@ -281,6 +281,15 @@ Type infer_type(const Graph& g, const Node& node) {
       if (x.rank() != 2) fail(node, "input must be [K, H]");
       return {DType::kF32, {x.dims[1]}};
     }
+    case OpKind::kSliceRows: {
+      expect_operands(node, 1, 1);
+      const Type& x = operand_type(g, node, 0);
+      expect_f32(node, x, "input");
+      const int64_t start = attr_int(node, "start"), count = attr_int(node, "count");
+      if (x.rank() != 2 || x.dims[0] == kSeqDim) fail(node, "input must be [K, H] with K fixed");
+      if (start < 0 || count < 1 || start + count > x.dims[0]) fail(node, "rows " + std::to_string(start) + ".." + std::to_string(start + count) + " are outside " + type_to_string(x));
+      return {DType::kF32, {count, x.dims[1]}};
+    }
     case OpKind::kLoopIndexEncoding: {
       expect_operands(node, 1, 1);
       if (operand_type(g, node, 0) != Type{DType::kI64, {}}) fail(node, "operand must be the loop index i64[]");

@@ -1,6 +1,9 @@
 add_library(loopvla_importer
   atomic_file.cpp
   checkpoint.cpp
+  convert.cpp
+  head_weights.cpp
+  model_file.cpp
   decoder_graph.cpp
   hf_config.cpp
   inspect.cpp
@@ -14,4 +17,4 @@ add_library(loopvla_importer
   tensor_table.cpp
   utf8.cpp
 )
-target_link_libraries(loopvla_importer PUBLIC loopvla_graph loopvla_runtime nlohmann_json::nlohmann_json)
+target_link_libraries(loopvla_importer PUBLIC loopvla_passes loopvla_graph loopvla_runtime nlohmann_json::nlohmann_json)

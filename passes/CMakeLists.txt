@@ -1,5 +1,9 @@
 add_library(loopvla_passes
+  attach_heads.cpp
   dce.cpp
+  flops.cpp
+  loop_spec.cpp
+  loopvla_passes.cpp
   pass_manager.cpp
 )
 target_link_libraries(loopvla_passes PUBLIC loopvla_graph)

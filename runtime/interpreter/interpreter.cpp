@@ -206,6 +206,12 @@ class Execution {
         }
         return;
       }
+      case OpKind::kSliceRows: {
+        HostTensor& y = fresh(id);
+        const int64_t width = y.shape[1];
+        std::memcpy(y.f32.data(), floats(n.operands[0]) + attr_int(n, "start") * width, y.f32.size() * sizeof(float));
+        return;
+      }
       case OpKind::kLoopIndexEncoding: return run_loop_index_encoding(id);
       case OpKind::kSelectRow: return run_select_row(id);
       case OpKind::kLoop: return run_loop(id);

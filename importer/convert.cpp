@@ -1,0 +1,93 @@
+#include "importer/convert.h"
+
+#include <algorithm>
+#include <memory>
+
+#include "importer/checkpoint.h"
+#include "importer/decoder_graph.h"
+#include "importer/head_weights.h"
+#include "importer/model_file.h"
+#include "passes/loopvla_passes.h"
+#include "passes/passes.h"
+
+namespace loopvla {
+namespace {
+
+int64_t decoder_parameters(const DecoderCheckpoint& ckpt) {
+  int64_t total = 0;
+  for (const auto& [name, ref] : ckpt.weights) total += ref.info->element_count();
+  return total;
+}
+
+nlohmann::json spec_json(const LoopSpec& s) {
+  nlohmann::json j = {{"anchor_layers", s.anchor_layers}, {"loop_layers", s.loop_layers}, {"iterations", s.iterations}, {"heads", s.heads}};
+  if (!s.heads) return j;
+  j.update({{"action_tokens", s.action_tokens},
+            {"sufficiency_tokens", s.sufficiency_tokens},
+            {"chunk", s.chunk},
+            {"action_dim", s.action_dim},
+            {"sufficiency_head", s.sufficiency_head},
+            {"cross_attn_layers", s.cross_attn_layers},
+            {"cross_attn_heads", s.cross_attn_heads},
+            {"pe_base", s.pe_base},
+            {"mask", s.mask},
+            {"action_bidirectional", s.action_bidirectional},
+            {"heads_use_final_norm", s.heads_use_final_norm},
+            {"recipe", s.recipe},
+            {"action_token_ids", s.action_token_ids},
+            {"sufficiency_token_ids", s.sufficiency_token_ids},
+            {"visual_tokens", s.visual_tokens}});
+  return j;
+}
+
+}  // namespace
+
+nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& out_path, const ConvertOptions& options) {
+  auto ckpt = std::make_shared<DecoderCheckpoint>(open_hf_checkpoint(hf_dir));
+  const DecoderConfig& c = ckpt->config.decoder;
+  validate_loop_spec(options.spec, c.num_layers, c.hidden_size, c.num_heads, c.vocab_size);
+  const LoopSpec spec = resolve_loop_spec(options.spec, c.num_heads, c.vocab_size);
+
+  std::shared_ptr<HeadWeights> heads;
+  if (spec.heads) {
+    heads = options.heads_path.empty() ? init_head_weights(spec, c.hidden_size, options.seed)
+                                       : load_head_weights(spec, c.hidden_size, options.heads_path);
+  }
+  Graph graph = build_decoder_graph(ckpt, DecoderGraphOptions{options.seq_bound, false});
+  PassManager pipeline;
+  pipeline.add({"truncate", [&](Graph& g) { truncate_layers(g, spec.anchor_layers + spec.loop_layers); }});
+  pipeline.add({"loopify", [&](Graph& g) { loopify(g, spec.anchor_layers, spec.loop_layers, spec.iterations); }});
+  if (spec.heads) {
+    pipeline.add({"attach_heads", [&](Graph& g) {
+                    register_head_weights(g, heads);
+                    attach_heads(g, spec);
+                  }});
+  }
+  pipeline.add({"dce", eliminate_dead_code});
+  pipeline.run(graph, options.passes);
+
+  int64_t loop_parameters = 0;
+  for (const auto& [name, w] : graph.weights()) {
+    int64_t n = 1;
+    for (int64_t d : w.shape) n *= d;
+    loop_parameters += n;
+  }
+  nlohmann::json config = {
+      {"format", 1},
+      {"source", {{"path", hf_dir},
+                  {"architecture", architecture_name(c.architecture)},
+                  {"layers", c.num_layers},
+                  {"parameters", decoder_parameters(*ckpt)},
+                  {"hf_config", ckpt->config.raw}}},
+      {"loop", spec_json(spec)},
+      {"parameters", loop_parameters},
+      {"heads_trained", heads ? heads->trained : false},
+      {"heads_origin", heads ? heads->origin : "none"},
+      {"passes", {"truncate", "loopify", spec.heads ? "attach_heads" : "", "dce"}},
+  };
+  config["passes"].erase(std::remove(config["passes"].begin(), config["passes"].end(), ""), config["passes"].end());
+  write_model_file(out_path, graph, config);
+  return config;
+}
+
+}  // namespace loopvla

@@ -1,0 +1,26 @@
+// `loopvla convert`: an HF decoder checkpoint -> a LoopVLA loop-form file. The pipeline is the
+// decoder graph followed by the named passes truncate, loopify, attach_heads (unless --no-heads)
+// and dce; the retained weights are streamed from the mapped checkpoint into the output.
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "passes/loop_spec.h"
+#include "passes/pass_manager.h"
+
+namespace loopvla {
+
+struct ConvertOptions {
+  LoopSpec spec;
+  std::string heads_path;  // trained heads; empty: seeded initialization
+  uint64_t seed = 0;
+  int64_t seq_bound = 0;   // 0: the source's max_position_embeddings
+  PassOptions passes;      // verification, dumps and timings of the pipeline
+};
+
+// Returns the loopvla.config written into the file.
+nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& out_path, const ConvertOptions& options);
+
+}  // namespace loopvla

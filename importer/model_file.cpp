@@ -1,0 +1,18 @@
+#include "importer/model_file.h"
+
+#include "graph/text_format.h"
+#include "importer/safetensors_writer.h"
+
+namespace loopvla {
+
+void write_model_file(const std::string& path, const Graph& graph, const nlohmann::json& config) {
+  std::vector<TensorToWrite> tensors;
+  for (const auto& [name, w] : graph.weights()) tensors.push_back(tensor_from_bytes(name, w.dtype, w.shape, w.bytes));
+  write_safetensors(path, std::move(tensors),
+                    {{"format", "pt"},
+                     {"loopvla.format", kModelFormatVersion},
+                     {"loopvla.config", config.dump()},
+                     {"loopvla.graph", print_graph(graph)}});
+}
+
+}  // namespace loopvla

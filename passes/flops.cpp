@@ -1,0 +1,45 @@
+#include "passes/flops.h"
+
+namespace loopvla {
+namespace {
+
+int64_t concrete(int64_t d, int64_t seq) { return d == kSeqDim ? seq : d; }
+
+double node_flops(const Graph& g, const Node& n, int64_t seq) {
+  if (n.kind == OpKind::kLinear) {
+    const Type& x = g.node(n.operands[0]).type;
+    const Type& w = g.node(n.operands[1]).type;
+    double rows = 1;
+    for (size_t i = 0; i + 1 < x.dims.size(); ++i) rows *= static_cast<double>(concrete(x.dims[i], seq));
+    return 2.0 * rows * static_cast<double>(w.dims[0]) * static_cast<double>(w.dims[1]);
+  }
+  if (n.kind == OpKind::kAttention) {
+    const Type& q = g.node(n.operands[0]).type;
+    const Type& k = g.node(n.operands[1]).type;
+    return 4.0 * static_cast<double>(concrete(q.dims[0], seq)) * static_cast<double>(concrete(k.dims[0], seq)) *
+           static_cast<double>(q.dims[1]) * static_cast<double>(q.dims[2]);
+  }
+  return 0;
+}
+
+void count_block(const Graph& g, const std::vector<ValueId>& block, int64_t seq, bool in_loop, FlopCount& out) {
+  for (ValueId id : block) {
+    const Node& n = g.node(id);
+    if (n.region) count_block(g, n.region->nodes, seq, true, out);
+    const double f = node_flops(g, n, seq);
+    if (f == 0) continue;
+    if (n.name.rfind("heads.", 0) == 0) out.heads += f;
+    else if (n.name.rfind("layers.", 0) == 0) (in_loop ? out.loop_layers : out.anchors) += f;
+    else out.other += f;
+  }
+}
+
+}  // namespace
+
+FlopCount count_flops(const Graph& graph, int64_t seq_len) {
+  FlopCount out;
+  count_block(graph, graph.top(), seq_len, false, out);
+  return out;
+}
+
+}  // namespace loopvla
