@@ -11,14 +11,16 @@ Command add_inspect(CLI::App& app) {
     std::string path;
     bool json = false;
     bool check_values = false;
+    int64_t seq_len = 256;
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("inspect", "Show what a checkpoint directory or safetensors file holds");
   sub->add_option("PATH", args->path, "HF checkpoint directory or .safetensors file")->required();
   sub->add_flag("--json", args->json, "Print the report as JSON");
   sub->add_flag("--check-values", args->check_values, "Scan every tensor for NaN and infinity");
+  sub->add_option("--seq-len", args->seq_len, "Loop models: control-step length for the FLOP counts")->capture_default_str();
   return [args] {
-    const auto report = inspect_path(args->path, InspectOptions{args->check_values});
+    const auto report = inspect_path(args->path, InspectOptions{args->check_values, args->seq_len});
     std::cout << (args->json ? report.dump(2) + "\n" : render_inspect_text(report));
     return 0;
   };

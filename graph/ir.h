@@ -50,11 +50,14 @@ struct Node {
   std::unique_ptr<Region> region;  // loop only
 };
 
+class MappedFile;
+
 // A weight as the graph sees it: type and bytes, owned elsewhere (a mapped file).
 struct WeightRef {
   DType dtype = DType::kF32;
   std::vector<int64_t> shape;
   std::span<const std::byte> bytes;
+  const MappedFile* file = nullptr;  // the mapping `bytes` lie in, when they come from a file
 };
 
 class Graph {

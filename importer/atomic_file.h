@@ -2,11 +2,14 @@
 // run never leaves a partial file behind.
 #pragma once
 
-#include <cstdio>
+#include <cstdint>
 #include <span>
 #include <string>
+#include <vector>
 
 namespace loopvla {
+
+class MappedFile;
 
 class AtomicFile {
  public:
@@ -17,13 +20,21 @@ class AtomicFile {
 
   void write(std::span<const std::byte> bytes);
   void write(std::string_view text);
+  // Appends bytes [offset, offset + size) of `source` without passing them through user memory
+  // (copy_file_range; pread/write where the kernel cannot), so streaming a checkpoint's retained
+  // tensors costs neither page faults on the mapping nor a copy.
+  void copy_from(const MappedFile& source, uint64_t offset, uint64_t size);
   uint64_t bytes_written() const { return written_; }
   void commit();  // flush, close, rename over `path`
 
  private:
+  void flush_buffer();
+  [[noreturn]] void fail(const char* what) const;
+
   std::string path_;
   std::string temp_path_;
-  std::FILE* file_ = nullptr;
+  int fd_ = -1;
+  std::vector<std::byte> buffer_;
   uint64_t written_ = 0;
 };
 

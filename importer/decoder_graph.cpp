@@ -38,7 +38,9 @@ ValueId projection(GraphBuilder& b, ValueId x, const std::string& prefix, const 
 }  // namespace
 
 void add_checkpoint_weights(Graph& graph, const DecoderCheckpoint& checkpoint) {
-  for (const auto& [name, ref] : checkpoint.weights) graph.add_weight(name, WeightRef{ref.info->dtype, ref.info->shape, ref.bytes()});
+  for (const auto& [name, ref] : checkpoint.weights) {
+    graph.add_weight(name, WeightRef{ref.info->dtype, ref.info->shape, ref.bytes(), &ref.file->mapping()});
+  }
 }
 
 ValueId build_decoder_layer(GraphBuilder& b, const DecoderConfig& c, int64_t index, ValueId h, ValueId positions,

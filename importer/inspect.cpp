@@ -2,9 +2,12 @@
 
 #include <filesystem>
 #include <map>
+#include <cstdio>
 #include <sstream>
 
 #include "importer/checkpoint.h"
+#include "importer/model_loader.h"
+#include "passes/flops.h"
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -89,6 +92,34 @@ ojson inspect_checkpoint(const std::string& dir, const InspectOptions& options) 
           {"notes", ckpt.notes}};
 }
 
+// Loop structure, parameter reduction and per-control-step FLOPs of a loop-form file. Source
+// FLOPs: every decoder layer costs what one loop layer costs (same shapes); lm_head not counted.
+ojson loop_summary(const std::string& path, const std::string& config_text, int64_t params, const InspectOptions& options) {
+  const auto config = nlohmann::json::parse(config_text);
+  const auto& loop = config.at("loop");
+  const int64_t p = loop.at("anchor_layers"), l = loop.at("loop_layers"), n = loop.at("iterations");
+  const int64_t source_layers = config.at("source").at("layers");
+  const int64_t source_params = config.at("source").at("parameters");
+  const FlopCount f = count_flops(load_graph(path), options.seq_len);
+  const double per_layer = f.loop_layers / static_cast<double>(l);
+  ojson out = {{"anchor_layers", p}, {"loop_layers", l}, {"iterations", n},
+               {"source_layers", source_layers}, {"retained_layers", p + l},
+               {"heads", loop.at("heads")}, {"heads_trained", config.value("heads_trained", false)},
+               {"source_parameters", source_params}, {"parameters", params},
+               {"parameter_reduction", 1.0 - static_cast<double>(params) / static_cast<double>(source_params)}};
+  if (loop.at("heads").get<bool>()) {
+    out["sufficiency_head"] = loop.at("sufficiency_head");
+    out["recipe"] = loop.at("recipe");
+    out["mask"] = loop.at("mask");
+  }
+  out["flops"] = {{"seq_len", options.seq_len},
+                  {"source", f.other + static_cast<double>(source_layers) * per_layer},
+                  {"loop_1_iteration", f.at_iterations(1)},
+                  {"loop_" + std::to_string(n) + "_iterations", f.at_iterations(n)},
+                  {"heads_per_iteration", f.heads}};
+  return out;
+}
+
 ojson inspect_file(const std::string& path, const InspectOptions& options) {
   const TensorStore store = TensorStore::open_file(path);
   if (options.check_values) check_tensor_values(store);
@@ -97,6 +128,13 @@ ojson inspect_file(const std::string& path, const InspectOptions& options) {
   ojson metadata = ojson::object();
   for (const auto& [key, value] : store.files().front()->metadata()) {
     metadata[key] = value.size() <= 200 ? value : value.substr(0, 200) + "... (" + std::to_string(value.size()) + " bytes)";
+  }
+  const auto& file_metadata = store.files().front()->metadata();
+  if (const auto it = file_metadata.find("loopvla.config"); it != file_metadata.end()) {
+    ojson report = {{"path", path}, {"kind", "loopvla_model"}, {"loop", loop_summary(path, it->second, params, options)}};
+    report.update({{"tensors", store.tensors().size()}, {"parameters", {{"total", params}}}, {"dtypes", dtype_summary(store)},
+                   {"bytes_on_disk", store.bytes_on_disk()}, {"values_checked", options.check_values}, {"notes", ojson::array()}});
+    return report;
   }
   return {{"path", path},
           {"kind", "safetensors"},
@@ -141,6 +179,30 @@ std::string render_inspect_text(const ojson& r) {
         << ", qkv_bias " << c["qkv_bias"] << ", o_bias " << c["o_bias"] << ", mlp_bias " << c["mlp_bias"] << "\n"
         << "  embeddings     " << r["tying"].get<std::string>() << "\n";
     if (c.contains("vision")) out << "  vision         " << c["vision"].dump() << "\n";
+  }
+  if (r["kind"] == "loopvla_model") {
+    const ojson& l = r["loop"];
+    out << "  loop           " << l["anchor_layers"] << " anchor layers + " << l["loop_layers"] << " shared layers x "
+        << l["iterations"] << " iterations (" << l["loop_layers"] << "\u2297" << l["iterations"] << ")\n"
+        << "  layers         " << l["source_layers"] << " decoder layers -> " << l["retained_layers"] << " retained\n";
+    if (l["heads"].get<bool>()) {
+      out << "  heads          OFT action head, " << l["sufficiency_head"].get<std::string>() << " sufficiency head ("
+          << (l["heads_trained"].get<bool>() ? "trained" : "UNTRAINED: seeded initialization") << "), recipe "
+          << l["recipe"].get<std::string>() << ", mask " << l["mask"].get<std::string>() << "\n";
+    } else {
+      out << "  heads          none (the loop alone)\n";
+    }
+    char line[256];
+    std::snprintf(line, sizeof line, "  parameters     %s -> %s (%.1f%% fewer)\n", human_count(l["source_parameters"]).c_str(),
+                  human_count(l["parameters"]).c_str(), 100.0 * l["parameter_reduction"].get<double>());
+    out << line;
+    out << "  FLOPs/step     at " << l["flops"]["seq_len"] << " tokens:";
+    for (const auto& [key, value] : l["flops"].items()) {
+      if (key == "seq_len") continue;
+      std::snprintf(line, sizeof line, " %s %.3g G", key.c_str(), value.get<double>() / 1e9);
+      out << line << ",";
+    }
+    out << "\n";
   }
   out << "  tensors        " << r["tensors"] << " in " << (r.contains("files") ? r["files"].get<int64_t>() : 1)
       << " file(s), " << r["bytes_on_disk"] << " bytes on disk\n";

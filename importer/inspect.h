@@ -10,6 +10,7 @@ namespace loopvla {
 
 struct InspectOptions {
   bool check_values = false;  // scan every float tensor for NaN/Inf
+  int64_t seq_len = 256;      // loop-form files: the control-step length FLOPs are counted at
 };
 
 // PATH is an HF checkpoint directory or a single .safetensors file. Throws InputError.

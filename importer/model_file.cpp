@@ -7,7 +7,9 @@ namespace loopvla {
 
 void write_model_file(const std::string& path, const Graph& graph, const nlohmann::json& config) {
   std::vector<TensorToWrite> tensors;
-  for (const auto& [name, w] : graph.weights()) tensors.push_back(tensor_from_bytes(name, w.dtype, w.shape, w.bytes));
+  for (const auto& [name, w] : graph.weights()) {
+    tensors.push_back(w.file ? tensor_from_file(name, w.dtype, w.shape, *w.file, w.bytes) : tensor_from_bytes(name, w.dtype, w.shape, w.bytes));
+  }
   write_safetensors(path, std::move(tensors),
                     {{"format", "pt"},
                      {"loopvla.format", kModelFormatVersion},

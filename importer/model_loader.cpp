@@ -19,7 +19,7 @@ Graph load_graph_file(const std::string& path) {
     throw InputError(path + ": not a loopvla model (no loopvla.graph in the metadata); pass an HF checkpoint directory instead");
   }
   Graph g;
-  for (const TensorInfo& t : file->tensors()) g.add_weight(t.name, WeightRef{t.dtype, t.shape, file->data(t)});
+  for (const TensorInfo& t : file->tensors()) g.add_weight(t.name, WeightRef{t.dtype, t.shape, file->data(t), &file->mapping()});
   try {
     parse_graph(it->second, g);
     verify_graph(g);

@@ -6,6 +6,7 @@
 
 #include "importer/atomic_file.h"
 #include "runtime/error.h"
+#include "runtime/mapped_file.h"
 
 namespace loopvla {
 namespace {
@@ -21,6 +22,14 @@ uint64_t byte_size_of(const TensorToWrite& t) {
 TensorToWrite tensor_from_bytes(std::string name, DType dtype, std::vector<int64_t> shape,
                                 std::span<const std::byte> bytes) {
   return TensorToWrite{std::move(name), dtype, std::move(shape), [bytes](const ByteSink& sink) { sink(bytes); }};
+}
+
+TensorToWrite tensor_from_file(std::string name, DType dtype, std::vector<int64_t> shape, const MappedFile& file,
+                               std::span<const std::byte> bytes) {
+  TensorToWrite t = tensor_from_bytes(std::move(name), dtype, std::move(shape), bytes);
+  t.source_file = &file;
+  t.source_offset = static_cast<uint64_t>(bytes.data() - file.bytes().data());
+  return t;
 }
 
 std::string safetensors_header_text(const std::vector<TensorToWrite>& sorted,
@@ -53,7 +62,11 @@ void write_safetensors(const std::string& path, std::vector<TensorToWrite> tenso
   for (const auto& t : tensors) {
     const uint64_t expected = byte_size_of(t);
     const uint64_t before = out.bytes_written();
-    t.produce([&](std::span<const std::byte> chunk) { out.write(chunk); });
+    if (t.source_file != nullptr) {
+      out.copy_from(*t.source_file, t.source_offset, expected);
+    } else {
+      t.produce([&](std::span<const std::byte> chunk) { out.write(chunk); });
+    }
     if (out.bytes_written() - before != expected) {
       throw std::logic_error("write_safetensors: producer of '" + t.name + "' emitted the wrong byte count");
     }

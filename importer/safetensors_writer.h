@@ -16,12 +16,21 @@ namespace loopvla {
 // Receives a tensor's bytes in order, in chunks of any size.
 using ByteSink = std::function<void(std::span<const std::byte>)>;
 
+class MappedFile;
+
 struct TensorToWrite {
   std::string name;
   DType dtype = DType::kF32;
   std::vector<int64_t> shape;
   std::function<void(const ByteSink&)> produce;  // must emit exactly product(shape) * dtype_size bytes
+  // Alternatively the bytes are a range of a file: copied kernel-side (see AtomicFile::copy_from).
+  const MappedFile* source_file = nullptr;
+  uint64_t source_offset = 0;
 };
+
+// A tensor whose bytes lie in `file` (a mapped checkpoint) at `bytes`.
+TensorToWrite tensor_from_file(std::string name, DType dtype, std::vector<int64_t> shape, const MappedFile& file,
+                               std::span<const std::byte> bytes);
 
 // A tensor whose bytes already exist (in a mapped file or a vector that outlives the write).
 TensorToWrite tensor_from_bytes(std::string name, DType dtype, std::vector<int64_t> shape, std::span<const std::byte> bytes);

@@ -20,6 +20,7 @@ class MappedFile {
 
   std::span<const std::byte> bytes() const { return {data_, size_}; }
   const std::string& path() const { return path_; }
+  int fd() const { return fd_; }
   // Tells the kernel the whole file will be read front to back (read-ahead, early eviction).
   void advise_sequential() const;
 
