@@ -38,6 +38,22 @@ std::vector<std::string> split_names(const std::string& text) {
   return names;
 }
 
+std::string join(const std::vector<float>& values) {
+  std::ostringstream out;
+  out.precision(4);
+  for (size_t i = 0; i < values.size(); ++i) out << (i ? " " : "") << values[i];
+  return out.str();
+}
+
+// One line per halting quantity, for loop models.
+void print_halting_summary(const std::map<std::string, HostTensor>& outputs) {
+  const auto s = outputs.find("halting_s"), p = outputs.find("halting_p"), r = outputs.find("remaining");
+  const auto run = outputs.find("iterations_run"), selected = outputs.find("selected_iteration");
+  if (s == outputs.end() || p == outputs.end() || r == outputs.end() || run == outputs.end() || selected == outputs.end()) return;
+  std::cout << "  halting s " << join(s->second.f32) << "\n  halting p " << join(p->second.f32) << "\n  remaining " << join(r->second.f32)
+            << "\n  iterations run " << run->second.i64.at(0) << ", selected iteration " << selected->second.i64.at(0) << "\n";
+}
+
 }  // namespace
 
 Command add_run(CLI::App& app) {
@@ -86,6 +102,7 @@ Command add_run(CLI::App& app) {
     }
     write_tensor_file(args->out, outputs, {{"loopvla.source", args->model}});
     std::cout << "wrote " << args->out << " (" << outputs.size() << " tensors)\n";
+    print_halting_summary(outputs);
     return 0;
   };
 }

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <map>
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 
@@ -193,8 +194,9 @@ std::string render_inspect_text(const ojson& r) {
       out << "  heads          none (the loop alone)\n";
     }
     char line[256];
-    std::snprintf(line, sizeof line, "  parameters     %s -> %s (%.1f%% fewer)\n", human_count(l["source_parameters"]).c_str(),
-                  human_count(l["parameters"]).c_str(), 100.0 * l["parameter_reduction"].get<double>());
+    const double reduction = l["parameter_reduction"].get<double>();
+    std::snprintf(line, sizeof line, "  parameters     %s -> %s (%.1f%% %s)\n", human_count(l["source_parameters"]).c_str(),
+                  human_count(l["parameters"]).c_str(), 100.0 * std::abs(reduction), reduction >= 0 ? "fewer" : "more: heads outweigh the dropped layers");
     out << line;
     out << "  FLOPs/step     at " << l["flops"]["seq_len"] << " tokens:";
     for (const auto& [key, value] : l["flops"].items()) {

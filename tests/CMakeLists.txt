@@ -20,7 +20,8 @@ loopvla_test(safetensors_test safetensors_test.cpp safetensors_writer_test.cpp)
 loopvla_test(importer_test hf_config_test.cpp checkpoint_test.cpp fixtures_test.cpp synth_test.cpp)
 loopvla_test(cli_test cli_test.cpp logits_test.cpp)
 loopvla_test(graph_test graph_test.cpp positions_test.cpp)
-loopvla_test(kernels_test kernels_test.cpp)
+loopvla_test(kernels_test kernels_test.cpp halting_test.cpp)
+loopvla_test(convert_test convert_test.cpp)
 
 # Independent float64 reference (Debian's python3 + numpy, installed by scripts/setup.sh).
 find_program(LOOPVLA_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
@@ -28,3 +29,7 @@ add_test(NAME Reference.DecoderMatchesFloat64
   COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_decoder.py
           --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/reference-work)
 set_tests_properties(Reference.DecoderMatchesFloat64 PROPERTIES TIMEOUT 600)
+add_test(NAME Reference.LoopVlaMatchesPyTorch
+  COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_loopvla.py
+          --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/loopvla-reference-work)
+set_tests_properties(Reference.LoopVlaMatchesPyTorch PROPERTIES TIMEOUT 600)
