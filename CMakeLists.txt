@@ -45,6 +45,7 @@ add_subdirectory(runtime)
 add_subdirectory(graph)
 add_subdirectory(passes)
 add_subdirectory(importer)
+add_subdirectory(verify)
 add_subdirectory(cli)
 
 if(LOOPVLA_TESTS)

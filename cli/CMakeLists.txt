@@ -4,5 +4,6 @@ add_executable(loopvla
   cmd_inspect.cpp
   cmd_run.cpp
   cmd_synth.cpp
+  cmd_verify.cpp
 )
-target_link_libraries(loopvla PRIVATE loopvla_importer loopvla_passes loopvla_interpreter CLI11::CLI11)
+target_link_libraries(loopvla PRIVATE loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify CLI11::CLI11)

@@ -14,5 +14,6 @@ Command add_synth(CLI::App& app);
 Command add_run(CLI::App& app);
 Command add_print(CLI::App& app);
 Command add_convert(CLI::App& app);
+Command add_verify(CLI::App& app);
 
 }  // namespace loopvla::cli

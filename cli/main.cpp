@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   add(loopvla::cli::add_run);
   add(loopvla::cli::add_print);
   add(loopvla::cli::add_convert);
+  add(loopvla::cli::add_verify);
 
   try {
     app.parse(argc, argv);

@@ -5,9 +5,9 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh"
-bash "$root/scripts/build.sh" -DLOOPVLA_TESTS=OFF -DLOOPVLA_BENCH=OFF
-loopvla="$root/build/cli/loopvla"
-work="$root/build/demo"
+BUILD_DIR="$root/build-demo" bash "$root/scripts/build.sh" -DLOOPVLA_TESTS=OFF -DLOOPVLA_BENCH=OFF
+loopvla="$root/build-demo/cli/loopvla"
+work="$root/build-demo/demo"
 mkdir -p "$work"
 
 echo "== 1. synthesize the example model (Qwen3-VL decoder layout, tiny shapes, 4 layers)"

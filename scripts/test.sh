@@ -8,7 +8,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh"
 
 build_dir="$root/build"
-cmake_args=(-DLOOPVLA_WERROR=ON)
+cmake_args=(-DLOOPVLA_WERROR=ON -DLOOPVLA_TESTS=ON -DLOOPVLA_BENCH=ON)
 if [ "${1:-}" = "--sanitize" ]; then
   build_dir="$root/build-asan"
   cmake_args+=(-DLOOPVLA_SANITIZE=ON -DLOOPVLA_BENCH=OFF)

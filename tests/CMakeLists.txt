@@ -22,6 +22,8 @@ loopvla_test(cli_test cli_test.cpp logits_test.cpp)
 loopvla_test(graph_test graph_test.cpp positions_test.cpp)
 loopvla_test(kernels_test kernels_test.cpp halting_test.cpp)
 loopvla_test(convert_test convert_test.cpp)
+loopvla_test(verify_test verify_test.cpp)
+target_link_libraries(verify_test PRIVATE loopvla_verify)
 
 # Independent float64 reference (Debian's python3 + numpy, installed by scripts/setup.sh).
 find_program(LOOPVLA_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)

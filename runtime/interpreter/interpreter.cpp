@@ -142,7 +142,11 @@ class Execution {
       const Node& n = g_.node(id);
       if (n.kind == OpKind::kYield) return;  // the caller reads the yielded values
       execute(id);
-      if (options_.mark_all && n.attrs.count("mark")) marks_[attr_string(n, "mark") + mark_suffix] = value(id);
+      if (options_.mark_all && n.attrs.count("mark")) {
+        const std::string label = attr_string(n, "mark") + mark_suffix;
+        marks_[label] = value(id);
+        mark_order_.push_back(label);
+      }
       for (ValueId dead : schedule[i]) values_[static_cast<size_t>(dead)] = HostTensor{};
     }
   }
@@ -432,10 +436,21 @@ class Execution {
   std::map<ValueId, std::map<std::string, HostTensor>> halting_results_;
   std::map<std::string, HostTensor> marks_;
   int64_t seq_ = 0;
+
+ public:
+  std::vector<std::string> mark_order_;
 };
 
 std::map<std::string, HostTensor> Interpreter::run(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const {
   return Execution(*this, options).run(inputs);
+}
+
+Interpreter::Traced Interpreter::run_traced(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const {
+  Execution execution(*this, options);
+  Traced traced;
+  traced.outputs = execution.run(inputs);
+  traced.mark_order = std::move(execution.mark_order_);
+  return traced;
 }
 
 }  // namespace loopvla

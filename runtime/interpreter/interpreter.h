@@ -27,6 +27,13 @@ class Interpreter {
   // binds S consistently). Returns the graph's outputs, plus marked values with mark_all.
   std::map<std::string, HostTensor> run(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const;
 
+  // As run, also returning the labels of the marked values in execution order (for bisection).
+  struct Traced {
+    std::map<std::string, HostTensor> outputs;
+    std::vector<std::string> mark_order;
+  };
+  Traced run_traced(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const;
+
  private:
   struct Weight {
     std::vector<float> converted;  // empty when `data` points into the mapped file
