@@ -2,6 +2,7 @@ add_executable(loopvla
   main.cpp
   cmd_convert.cpp
   cmd_inspect.cpp
+  cmd_optimize.cpp
   cmd_run.cpp
   cmd_synth.cpp
   cmd_verify.cpp

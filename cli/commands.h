@@ -15,5 +15,6 @@ Command add_run(CLI::App& app);
 Command add_print(CLI::App& app);
 Command add_convert(CLI::App& app);
 Command add_verify(CLI::App& app);
+Command add_optimize(CLI::App& app);
 
 }  // namespace loopvla::cli

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   add(loopvla::cli::add_print);
   add(loopvla::cli::add_convert);
   add(loopvla::cli::add_verify);
+  add(loopvla::cli::add_optimize);
 
   try {
     app.parse(argc, argv);

@@ -35,6 +35,10 @@ enum class OpKind : uint8_t {
   kScatterRows,       // (base[S,H], values[K,H], rows[K]) -> base with rows replaced
   kMeanRows,          // (x[K,H]) -> [H]
   kSliceRows,         // (x[K,H]) {start, count} -> [count,H]
+  // Created by optimization passes
+  kSliceCols,         // (x[...,D]) {start, count} -> [...,count]
+  kGateUpSwiglu,      // (x[...,K], w[2F,K] [, b[2F]]) -> silu(x w_gate^T) * (x w_up^T): [...,F]; rows 0..F-1 gate
+  kDequantize,        // (payload, scale) {format = int8 | int4, group} -> f32 weight [N,K]
   kLoopIndexEncoding, // (index[]) {dim, base} -> [dim]: sinusoidal PE of iteration n = index + 1
   kSelectRow,         // (stack[N,...], iteration[]) -> [...]: row iteration-1 (1-based)
   // Structure
@@ -51,7 +55,7 @@ inline constexpr std::string_view kOpKindNames[] = {
     "input",          "weight",      "block_arg",   "embed",       "rms_norm",    "linear",
     "add",            "mul",         "layer_norm",  "relu",        "sigmoid",     "silu",
     "gelu",           "gelu_tanh",   "reshape",     "rope",        "attention",   "token_positions",
-    "token_types",    "gather_rows", "scatter_rows", "mean_rows",  "slice_rows",  "loop_index_encoding",
+    "token_types",    "gather_rows", "scatter_rows", "mean_rows",  "slice_rows",  "slice_cols", "gate_up_swiglu", "dequantize", "loop_index_encoding",
     "select_row",     "loop",        "loop_result", "loop_halting", "yield"};
 static_assert(std::size(kOpKindNames) == static_cast<size_t>(OpKind::kCount),
               "kOpKindNames must name every OpKind");

@@ -183,6 +183,29 @@ Type infer_loop_result(const Graph& g, const Node& node) {
   return t;
 }
 
+// Weight-only quantized tensors: int8 payload i8[N,K] with scale f32[N] (per output channel), or
+// int4 payload u8[N,K/2] (two signed nibbles a byte, low first) with scale f32[N,K/group].
+Type infer_dequantize(const Graph& g, const Node& node) {
+  expect_operands(node, 2, 2);
+  const Type& payload = operand_type(g, node, 0);
+  const Type& scale = operand_type(g, node, 1);
+  const std::string& format = attr_string(node, "format");
+  if (payload.rank() != 2 || scale.dtype != DType::kF32) fail(node, "payload must be 2-D and scales f32");
+  const int64_t rows = payload.dims[0];
+  if (format == "int8") {
+    if (payload.dtype != DType::kI8 || scale.dims != std::vector<int64_t>{rows}) fail(node, "int8 needs i8[N,K] and f32[N]");
+    return {DType::kF32, payload.dims};
+  }
+  if (format == "int4") {
+    const int64_t group = attr_int(node, "group"), cols = payload.dims[1] * 2;
+    if (payload.dtype != DType::kU8 || group < 2 || cols % group != 0 || scale.dims != std::vector<int64_t>{rows, cols / group}) {
+      fail(node, "int4 needs u8[N,K/2] and f32[N,K/group]");
+    }
+    return {DType::kF32, {rows, cols}};
+  }
+  fail(node, "format '" + format + "' is not int8 or int4");
+}
+
 Type infer_loop_halting(const Graph& g, const Node& node) {
   expect_operands(node, 1, 1);
   const Node& loop = g.node(node.operands[0]);
@@ -290,6 +313,21 @@ Type infer_type(const Graph& g, const Node& node) {
       if (start < 0 || count < 1 || start + count > x.dims[0]) fail(node, "rows " + std::to_string(start) + ".." + std::to_string(start + count) + " are outside " + type_to_string(x));
       return {DType::kF32, {count, x.dims[1]}};
     }
+    case OpKind::kSliceCols: {
+      expect_operands(node, 1, 1);
+      Type x = operand_type(g, node, 0);
+      expect_f32(node, x, "input");
+      const int64_t start = attr_int(node, "start"), count = attr_int(node, "count");
+      if (x.rank() < 1 || start < 0 || count < 1 || start + count > x.dims.back()) fail(node, "columns outside " + type_to_string(x));
+      x.dims.back() = count;
+      return x;
+    }
+    case OpKind::kGateUpSwiglu: {
+      const Type fused = infer_linear(g, node);
+      if (fused.dims.back() % 2 != 0) fail(node, "the fused weight must stack gate and up rows");
+      return with_last_dim(fused, fused.dims.back() / 2);
+    }
+    case OpKind::kDequantize: return infer_dequantize(g, node);
     case OpKind::kLoopIndexEncoding: {
       expect_operands(node, 1, 1);
       if (operand_type(g, node, 0) != Type{DType::kI64, {}}) fail(node, "operand must be the loop index i64[]");

@@ -9,6 +9,7 @@ add_library(loopvla_importer
   inspect.cpp
   json_file.cpp
   model_loader.cpp
+  optimize.cpp
   tensor_io.cpp
   safetensors.cpp
   safetensors_writer.cpp

@@ -2,6 +2,8 @@ add_library(loopvla_passes
   attach_heads.cpp
   dce.cpp
   flops.cpp
+  fusion.cpp
+  quantize.cpp
   loop_spec.cpp
   loopvla_passes.cpp
   pass_manager.cpp

@@ -37,6 +37,8 @@ void PassManager::run(Graph& graph, const PassOptions& options) const {
 const std::vector<Pass>& registered_passes() {
   static const std::vector<Pass> passes = {
       {"dce", eliminate_dead_code},
+      {"fuse_qkv", fuse_qkv},
+      {"fuse_gate_up", fuse_gate_up},
   };
   return passes;
 }

@@ -9,4 +9,20 @@ namespace loopvla {
 // weights no node uses any more from the weight table.
 void eliminate_dead_code(Graph& graph);
 
+// q/k/v projections of one input -> one linear with stacked weights, then column slices.
+void fuse_qkv(Graph& graph);
+// silu(gate(x)) * up(x) -> gate_up_swiglu(x) with stacked weights.
+void fuse_gate_up(Graph& graph);
+
+// Weight-only quantization of the decoder layers' linear weights (model.layers.*), embeddings and
+// heads kept in float unless their names match `include`. int8: symmetric per output channel;
+// int4: symmetric per group of `group` inputs. Weights matching `keep_f32` stay float.
+struct QuantizeOptions {
+  std::string format = "none";  // none | int8 | int4
+  int64_t group = 32;
+  std::string keep_f32;          // substring; empty keeps nothing extra
+  std::string include = "model.layers.";
+};
+void quantize_weights(Graph& graph, const QuantizeOptions& options);
+
 }  // namespace loopvla

@@ -39,6 +39,7 @@ kernels::RopeParams rope_params(const Node& n, int64_t head_dim) {
 
 Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
   for (const auto& [name, ref] : graph.weights()) {
+    if (!is_float_dtype(ref.dtype)) continue;  // quantized payloads are read raw by dequantize
     Weight w;
     const size_t count = ref.bytes.size() / dtype_size(ref.dtype);
     const bool aligned = reinterpret_cast<uintptr_t>(ref.bytes.data()) % alignof(float) == 0;
@@ -216,6 +217,15 @@ class Execution {
         std::memcpy(y.f32.data(), floats(n.operands[0]) + attr_int(n, "start") * width, y.f32.size() * sizeof(float));
         return;
       }
+      case OpKind::kSliceCols: {
+        HostTensor& y = fresh(id);
+        const int64_t width = g_.node(n.operands[0]).type.dims.back(), count = y.shape.back(), start = attr_int(n, "start");
+        const float* src = floats(n.operands[0]);
+        for (int64_t r = 0; r < y.element_count() / count; ++r) std::memcpy(y.f32.data() + r * count, src + r * width + start, count * sizeof(float));
+        return;
+      }
+      case OpKind::kGateUpSwiglu: return run_gate_up_swiglu(id);
+      case OpKind::kDequantize: return run_dequantize(id);
       case OpKind::kLoopIndexEncoding: return run_loop_index_encoding(id);
       case OpKind::kSelectRow: return run_select_row(id);
       case OpKind::kLoop: return run_loop(id);
@@ -347,6 +357,46 @@ class Execution {
     for (size_t r = 0; r < rows.size(); ++r) {
       if (rows[r] < 0 || rows[r] >= y.shape[0]) throw InputError(n.name + ": row " + std::to_string(rows[r]) + " is outside the sequence");
       std::memcpy(y.f32.data() + rows[r] * width, values + r * width, width * sizeof(float));
+    }
+  }
+
+  // The fused projection, then silu(gate) * up: the same kernels the unfused ops run.
+  void run_gate_up_swiglu(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    const int64_t f = y.shape.back(), in = g_.node(n.operands[1]).type.dims[1], rows = y.element_count() / f;
+    std::vector<float> both(static_cast<size_t>(rows * 2 * f)), gate(static_cast<size_t>(rows * f)), up(gate.size());
+    kernels::linear(options_.mode, floats(n.operands[0]), rows, in, floats(n.operands[1]), 2 * f,
+                    n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, both.data());
+    for (int64_t r = 0; r < rows; ++r) {
+      std::memcpy(gate.data() + r * f, both.data() + r * 2 * f, f * sizeof(float));
+      std::memcpy(up.data() + r * f, both.data() + r * 2 * f + f, f * sizeof(float));
+    }
+    kernels::silu(gate.data(), gate.data(), rows * f);
+    kernels::mul(gate.data(), up.data(), y.f32.data(), rows * f);
+  }
+
+  void run_dequantize(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    const WeightRef* payload = g_.find_weight(attr_string(g_.node(n.operands[0]), "name"));
+    const float* scale = floats(n.operands[1]);
+    const int64_t rows = y.shape[0], cols = y.shape[1];
+    const auto* bytes = reinterpret_cast<const uint8_t*>(payload->bytes.data());
+    if (attr_string(n, "format") == "int8") {
+      for (int64_t r = 0; r < rows; ++r) {
+        for (int64_t c = 0; c < cols; ++c) y.f32[static_cast<size_t>(r * cols + c)] = static_cast<float>(static_cast<int8_t>(bytes[r * cols + c])) * scale[r];
+      }
+      return;
+    }
+    const int64_t group = attr_int(n, "group");
+    for (int64_t r = 0; r < rows; ++r) {
+      for (int64_t c = 0; c < cols; ++c) {
+        const uint8_t byte = bytes[(r * cols + c) / 2];
+        const int nibble = (c % 2 == 0) ? (byte & 0xf) : (byte >> 4);
+        const int value = nibble >= 8 ? nibble - 16 : nibble;
+        y.f32[static_cast<size_t>(r * cols + c)] = static_cast<float>(value) * scale[r * (cols / group) + c / group];
+      }
     }
   }
 

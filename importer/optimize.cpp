@@ -1,0 +1,56 @@
+#include "importer/optimize.h"
+
+#include <sstream>
+
+#include "importer/model_file.h"
+#include "importer/model_loader.h"
+#include "importer/safetensors.h"
+#include "runtime/error.h"
+
+namespace loopvla {
+
+void parse_quantize_flag(const std::string& flag, QuantizeOptions& o) {
+  if (flag == "none" || flag == "int8") {
+    o.format = flag;
+    return;
+  }
+  if (flag.rfind("int4:g", 0) == 0) {
+    try {
+      size_t used = 0;
+      o.group = std::stoll(flag.substr(6), &used);
+      if (used == flag.size() - 6) {
+        o.format = "int4";
+        return;
+      }
+    } catch (const std::exception&) {
+    }
+  }
+  throw InputError("--quantize '" + flag + "' is not none, int8 or int4:gG (G = 32, 64, 128)");
+}
+
+nlohmann::json optimize_model(const std::string& in_path, const std::string& out_path, const OptimizeOptions& o) {
+  Graph graph = load_graph(in_path);
+  const SafetensorsFile header(in_path);  // for the source config
+  nlohmann::json config = nlohmann::json::parse(header.metadata().at("loopvla.config"));
+  std::vector<std::string> names;
+  if (o.passes == "default") {
+    names = {"fuse_qkv", "fuse_gate_up", "dce"};
+  } else if (o.passes != "none") {
+    std::stringstream in(o.passes);
+    std::string item;
+    while (std::getline(in, item, ',')) if (!item.empty()) names.push_back(item);
+  }
+  PassManager pipeline;
+  for (const auto& name : names) pipeline.add(find_pass(name));
+  if (o.quantize.format != "none") {
+    pipeline.add({"quantize", [&](Graph& g) { quantize_weights(g, o.quantize); }});
+    pipeline.add(find_pass("dce"));
+  }
+  pipeline.run(graph, o.pass_options);
+  names.push_back(o.quantize.format == "int4" ? "quantize:int4:g" + std::to_string(o.quantize.group) : "quantize:" + o.quantize.format);
+  config["optimize"] = {{"passes", names}, {"source", in_path}};
+  write_model_file(out_path, graph, config);
+  return config;
+}
+
+}  // namespace loopvla

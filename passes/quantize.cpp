@@ -1,0 +1,130 @@
+// Weight-only quantization. Encoding in the file (documented in README "Quantized tensors"):
+//   int8: <weight>.q8    i8[N, K]    q = round(w / s), s = max|w_row| / 127 per output row
+//         <weight>.scale f32[N]
+//   int4: <weight>.q4    u8[N, K/2]  two signed nibbles per byte (low nibble = even column),
+//         <weight>.scale f32[N, K/g] q in [-7, 7], s = max|w_group| / 7 per group of g inputs
+// A dequantize op at top level feeds each quantized linear, so weights stay constant across loop
+// iterations while the file holds only the integer payload and scales.
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <memory>
+
+#include "graph/type_rules.h"
+#include "passes/passes.h"
+#include "runtime/error.h"
+
+namespace loopvla {
+namespace {
+
+std::vector<float> weight_as_f32(const WeightRef& w) {
+  std::vector<float> v(w.bytes.size() / dtype_size(w.dtype));
+  convert_to_f32(w.dtype, w.bytes.data(), v.data(), v.size());
+  return v;
+}
+
+template <typename T>
+std::span<const std::byte> keep_bytes(Graph& g, std::shared_ptr<std::vector<T>> data) {
+  g.keep_alive(data);
+  return std::as_bytes(std::span<const T>(*data));
+}
+
+ValueId add_weight_node(Graph& g, const std::string& name, DType dtype, std::vector<int64_t> shape, std::span<const std::byte> bytes) {
+  g.add_weight(name, WeightRef{dtype, shape, bytes, nullptr});
+  Node n;
+  n.kind = OpKind::kWeight;
+  n.type = {dtype, std::move(shape)};
+  n.attrs["name"] = name;
+  const ValueId id = g.add_node(std::move(n));
+  g.top().insert(g.top().begin(), id);
+  return id;
+}
+
+// Returns the dequantize node standing in for weight node `w`.
+ValueId quantize_one(Graph& g, ValueId w, const QuantizeOptions& o) {
+  const std::string name = attr_string(g.node(w), "name");
+  const WeightRef ref = *g.find_weight(name);
+  const int64_t rows = ref.shape[0], cols = ref.shape[1];
+  const std::vector<float> values = weight_as_f32(ref);
+  ValueId payload, scale;
+  Attributes attrs;
+  if (o.format == "int8") {
+    auto q = std::make_shared<std::vector<int8_t>>(values.size());
+    auto s = std::make_shared<std::vector<float>>(static_cast<size_t>(rows));
+    for (int64_t r = 0; r < rows; ++r) {
+      float top = 0;
+      for (int64_t c = 0; c < cols; ++c) top = std::max(top, std::abs(values[static_cast<size_t>(r * cols + c)]));
+      const float sc = top > 0 ? top / 127.0f : 1.0f;
+      (*s)[static_cast<size_t>(r)] = sc;
+      for (int64_t c = 0; c < cols; ++c) {
+        (*q)[static_cast<size_t>(r * cols + c)] = static_cast<int8_t>(std::clamp(std::lround(values[static_cast<size_t>(r * cols + c)] / sc), -127L, 127L));
+      }
+    }
+    payload = add_weight_node(g, name + ".q8", DType::kI8, ref.shape, keep_bytes(g, q));
+    scale = add_weight_node(g, name + ".scale", DType::kF32, {rows}, keep_bytes(g, s));
+    attrs = {{"format", std::string("int8")}};
+  } else {
+    const int64_t group = o.group;
+    if (cols % group != 0 || cols % 2 != 0) throw InputError("int4:g" + std::to_string(group) + ": weight '" + name + "' has " + std::to_string(cols) + " inputs, not a multiple of the group");
+    auto q = std::make_shared<std::vector<uint8_t>>(static_cast<size_t>(rows * cols / 2), 0);
+    auto s = std::make_shared<std::vector<float>>(static_cast<size_t>(rows * cols / group));
+    for (int64_t r = 0; r < rows; ++r) {
+      for (int64_t g0 = 0; g0 < cols; g0 += group) {
+        float top = 0;
+        for (int64_t c = g0; c < g0 + group; ++c) top = std::max(top, std::abs(values[static_cast<size_t>(r * cols + c)]));
+        const float sc = top > 0 ? top / 7.0f : 1.0f;
+        (*s)[static_cast<size_t>(r * (cols / group) + g0 / group)] = sc;
+        for (int64_t c = g0; c < g0 + group; ++c) {
+          const long v = std::clamp(std::lround(values[static_cast<size_t>(r * cols + c)] / sc), -7L, 7L);
+          const uint8_t nibble = static_cast<uint8_t>(v & 0xf);
+          (*q)[static_cast<size_t>((r * cols + c) / 2)] |= (c % 2 == 0) ? nibble : static_cast<uint8_t>(nibble << 4);
+        }
+      }
+    }
+    payload = add_weight_node(g, name + ".q4", DType::kU8, {rows, cols / 2}, keep_bytes(g, q));
+    scale = add_weight_node(g, name + ".scale", DType::kF32, {rows, cols / group}, keep_bytes(g, s));
+    attrs = {{"format", std::string("int4")}, {"group", group}};
+  }
+  Node d;
+  d.kind = OpKind::kDequantize;
+  d.operands = {payload, scale};
+  d.attrs = attrs;
+  d.name = name + ".dequantized";
+  d.type = infer_type(g, d);
+  const ValueId id = g.add_node(std::move(d));
+  // After its payload and scale (inserted at the front), before any user.
+  g.top().insert(g.top().begin() + 2, id);
+  return id;
+}
+
+void for_each_node(Graph& g, std::vector<ValueId>& block, const std::function<void(ValueId)>& fn) {
+  for (ValueId id : block) {
+    fn(id);
+    if (g.node(id).region) for_each_node(g, g.node(id).region->nodes, fn);
+  }
+}
+
+}  // namespace
+
+void quantize_weights(Graph& g, const QuantizeOptions& o) {
+  if (o.format == "none") return;
+  if (o.format != "int8" && o.format != "int4") throw InputError("--quantize '" + o.format + "' is not none, int8 or int4:gG");
+  if (o.format == "int4" && o.group != 32 && o.group != 64 && o.group != 128) throw InputError("int4 group size must be 32, 64 or 128");
+  // Collect first: quantizing inserts nodes into the blocks being walked.
+  std::vector<ValueId> linears;
+  for_each_node(g, g.top(), [&](ValueId id) {
+    const Node& n = g.node(id);
+    if (n.kind != OpKind::kLinear && n.kind != OpKind::kGateUpSwiglu) return;
+    const std::string name = attr_string(g.node(n.operands[1]), "name");
+    const bool selected = name.find(o.include) != std::string::npos || (name.find(".fused_weight") != std::string::npos && n.name.rfind("layers.", 0) == 0);
+    if (selected && (o.keep_f32.empty() || name.find(o.keep_f32) == std::string::npos)) linears.push_back(id);
+  });
+  std::map<ValueId, ValueId> replacement;  // weight node -> dequantize node
+  for (ValueId id : linears) {
+    const ValueId w = g.node(id).operands[1];
+    if (!replacement.count(w)) replacement[w] = quantize_one(g, w, o);
+    g.node(id).operands[1] = replacement[w];
+  }
+}
+
+}  // namespace loopvla
