@@ -2,3 +2,6 @@ find_package(benchmark REQUIRED)
 
 add_executable(bench_interpreter bench_interpreter.cpp)
 target_link_libraries(bench_interpreter PRIVATE loopvla_importer loopvla_interpreter benchmark::benchmark)
+
+add_executable(bench_optimize bench_optimize.cpp)
+target_link_libraries(bench_optimize PRIVATE loopvla_importer loopvla_interpreter benchmark::benchmark)

@@ -22,6 +22,7 @@ Command add_optimize(CLI::App& app) {
   sub->add_option("--keep-f32", args->options.quantize.keep_f32, "keep weights whose names contain PATTERN in float");
   sub->add_option("--print-after", args->print_after, "dump the graph after a pass (or 'all')");
   sub->add_flag("--time-passes", args->time_passes, "report each pass's time");
+  sub->add_option("--plan-seq-len", args->options.plan_seq_len, "control-step length the memory plan is made for")->capture_default_str();
   return [args] {
     parse_quantize_flag(args->quantize, args->options.quantize);
     if (!args->print_after.empty()) args->options.pass_options.print_after.insert(args->print_after);

@@ -1,10 +1,12 @@
 #include "importer/optimize.h"
 
+#include <ostream>
 #include <sstream>
 
 #include "importer/model_file.h"
 #include "importer/model_loader.h"
 #include "importer/safetensors.h"
+#include "passes/memory_plan.h"
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -46,9 +48,19 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
     pipeline.add({"quantize", [&](Graph& g) { quantize_weights(g, o.quantize); }});
     pipeline.add(find_pass("dce"));
   }
+  if (o.plan_seq_len < 1 || o.plan_seq_len > graph.seq_bound()) {
+    throw InputError("--plan-seq-len must be within 1.." + std::to_string(graph.seq_bound()));
+  }
+  MemoryPlan plan;
+  pipeline.add({"plan_memory", [&](Graph& g) {
+                  plan = plan_memory(g, o.plan_seq_len);
+                  annotate_memory_plan(g, plan);
+                }});
   pipeline.run(graph, o.pass_options);
+  if (o.pass_options.log) *o.pass_options.log << describe_memory_plan(plan) << "\n";
   names.push_back(o.quantize.format == "int4" ? "quantize:int4:g" + std::to_string(o.quantize.group) : "quantize:" + o.quantize.format);
-  config["optimize"] = {{"passes", names}, {"source", in_path}};
+  config["optimize"] = {{"passes", names}, {"source", in_path},
+                        {"memory_plan", {{"seq_len", plan.seq_len}, {"arena_bytes", plan.arena_bytes}, {"naive_bytes", plan.naive_bytes}, {"buffers", plan.buffers.size()}}}};
   write_model_file(out_path, graph, config);
   return config;
 }

@@ -16,6 +16,7 @@ struct OptimizeOptions {
   std::string passes = "default";  // default | none | comma-separated names
   QuantizeOptions quantize;
   PassOptions pass_options;
+  int64_t plan_seq_len = 256;  // the control-step length the memory plan is made for
 };
 
 // Parses "none", "int8", "int4:g32" (g 32/64/128) into the options. Throws InputError.

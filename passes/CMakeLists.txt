@@ -6,6 +6,7 @@ add_library(loopvla_passes
   quantize.cpp
   loop_spec.cpp
   loopvla_passes.cpp
+  memory_plan.cpp
   pass_manager.cpp
 )
 target_link_libraries(loopvla_passes PUBLIC loopvla_graph)

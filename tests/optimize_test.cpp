@@ -13,6 +13,7 @@
 #include "importer/model_loader.h"
 #include "importer/optimize.h"
 #include "importer/synth.h"
+#include "passes/memory_plan.h"
 #include "runtime/interpreter/interpreter.h"
 #include "runtime/random.h"
 #include "tests/test_util.h"
@@ -143,6 +144,46 @@ TEST(Optimize, BadFlagsAreErrors) {
   EXPECT_EQ(test::run_cli(base + " --passes fuse_everything").exit_code, 2);
   EXPECT_EQ(test::run_cli("optimize " + test::data_path("hf-tiny/qwen2/model.safetensors") + " -o " + models().dir.file("x.safetensors")).exit_code, 2);
   EXPECT_FALSE(std::filesystem::exists(models().dir.file("x.safetensors")));
+}
+
+}  // namespace
+}  // namespace loopvla
+
+namespace loopvla {
+namespace {
+
+TEST(MemoryPlan, NoTwoLiveBuffersShareBytesAndTheCheckerCatchesOverlap) {
+  const Graph g = load_graph(models().fused);
+  const MemoryPlan plan = plan_memory(g, 59);
+  ASSERT_GT(plan.buffers.size(), 50u);
+  EXPECT_LT(plan.arena_bytes, plan.naive_bytes / 4);
+  // The arena must hold the largest set of simultaneously live buffers.
+  int64_t last = 0;
+  for (const auto& b : plan.buffers) last = std::max(last, b.last);
+  int64_t most_live = 0;
+  for (int64_t t = 0; t <= last; ++t) {
+    int64_t live = 0;
+    for (const auto& b : plan.buffers) live += (b.first <= t && t <= b.last) ? b.bytes : 0;
+    most_live = std::max(most_live, live);
+  }
+  EXPECT_GE(plan.arena_bytes, most_live);
+  // Loop-carried state lives across the whole loop.
+  const auto carried = std::find_if(plan.buffers.begin(), plan.buffers.end(), [&](const PlannedBuffer& b) { return g.node(b.value).kind == OpKind::kBlockArg && g.node(b.value).type.rank() == 2; });
+  ASSERT_NE(carried, plan.buffers.end());
+  // Force two overlapping live buffers onto the same bytes: the checker must refuse.
+  MemoryPlan broken = plan;
+  for (size_t i = 0; i < broken.buffers.size(); ++i) {
+    for (size_t j = i + 1; j < broken.buffers.size(); ++j) {
+      auto& a = broken.buffers[i];
+      auto& b = broken.buffers[j];
+      if (a.first <= b.last && b.first <= a.last) {
+        b.offset = a.offset;
+        EXPECT_THROW(check_memory_plan(broken), std::logic_error);
+        return;
+      }
+    }
+  }
+  FAIL() << "no simultaneously live pair found";
 }
 
 }  // namespace
