@@ -11,6 +11,7 @@ namespace {
 bool materialized(const Node& n) {
   switch (n.kind) {
     case OpKind::kInput: case OpKind::kWeight: case OpKind::kYield: case OpKind::kLoop:
+    case OpKind::kDequantize:  // a constant of the weights, folded at load
       return false;
     default:
       return true;

@@ -35,9 +35,37 @@ kernels::RopeParams rope_params(const Node& n, int64_t head_dim) {
   return p;
 }
 
+// The float weight a quantized payload and its scales encode (passes/quantize.cpp).
+std::vector<float> dequantize_weight(const Graph& g, const Node& n) {
+  const WeightRef* payload = g.find_weight(attr_string(g.node(n.operands[0]), "name"));
+  const WeightRef* scale_ref = g.find_weight(attr_string(g.node(n.operands[1]), "name"));
+  std::vector<float> scale(scale_ref->bytes.size() / 4);
+  std::memcpy(scale.data(), scale_ref->bytes.data(), scale_ref->bytes.size());
+  const int64_t rows = n.type.dims[0], cols = n.type.dims[1];
+  const auto* bytes = reinterpret_cast<const uint8_t*>(payload->bytes.data());
+  std::vector<float> out(static_cast<size_t>(rows * cols));
+  if (attr_string(n, "format") == "int8") {
+    for (int64_t i = 0; i < rows * cols; ++i) out[static_cast<size_t>(i)] = static_cast<float>(static_cast<int8_t>(bytes[i])) * scale[static_cast<size_t>(i / cols)];
+    return out;
+  }
+  const int64_t group = attr_int(n, "group");
+  for (int64_t r = 0; r < rows; ++r) {
+    for (int64_t c = 0; c < cols; ++c) {
+      const uint8_t byte = bytes[(r * cols + c) / 2];
+      const int nibble = (c % 2 == 0) ? (byte & 0xf) : (byte >> 4);
+      out[static_cast<size_t>(r * cols + c)] = static_cast<float>(nibble >= 8 ? nibble - 16 : nibble) * scale[static_cast<size_t>(r * (cols / group) + c / group)];
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
+  // Constant folding at load: dequantized weights are computed once, not once per step.
+  for (ValueId id : graph.top()) {
+    if (graph.node(id).kind == OpKind::kDequantize) folded_[id] = dequantize_weight(graph, graph.node(id));
+  }
   for (const auto& [name, ref] : graph.weights()) {
     if (!is_float_dtype(ref.dtype)) continue;  // quantized payloads are read raw by dequantize
     Weight w;
@@ -106,6 +134,7 @@ class Execution {
   const float* floats(ValueId id) const {
     const Node& n = g_.node(id);
     if (n.kind == OpKind::kWeight) return in_.weights_.at(attr_string(n, "name")).data;
+    if (n.kind == OpKind::kDequantize) return in_.folded_.at(id).data();
     return value(id).f32.data();
   }
 
@@ -225,7 +254,7 @@ class Execution {
         return;
       }
       case OpKind::kGateUpSwiglu: return run_gate_up_swiglu(id);
-      case OpKind::kDequantize: return run_dequantize(id);
+      case OpKind::kDequantize: return;  // folded into a constant when the interpreter was built
       case OpKind::kLoopIndexEncoding: return run_loop_index_encoding(id);
       case OpKind::kSelectRow: return run_select_row(id);
       case OpKind::kLoop: return run_loop(id);
@@ -365,38 +394,13 @@ class Execution {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
     const int64_t f = y.shape.back(), in = g_.node(n.operands[1]).type.dims[1], rows = y.element_count() / f;
-    std::vector<float> both(static_cast<size_t>(rows * 2 * f)), gate(static_cast<size_t>(rows * f)), up(gate.size());
+    std::vector<float> both(static_cast<size_t>(rows * 2 * f));
     kernels::linear(options_.mode, floats(n.operands[0]), rows, in, floats(n.operands[1]), 2 * f,
                     n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, both.data());
     for (int64_t r = 0; r < rows; ++r) {
-      std::memcpy(gate.data() + r * f, both.data() + r * 2 * f, f * sizeof(float));
-      std::memcpy(up.data() + r * f, both.data() + r * 2 * f + f, f * sizeof(float));
-    }
-    kernels::silu(gate.data(), gate.data(), rows * f);
-    kernels::mul(gate.data(), up.data(), y.f32.data(), rows * f);
-  }
-
-  void run_dequantize(ValueId id) {
-    const Node& n = g_.node(id);
-    HostTensor& y = fresh(id);
-    const WeightRef* payload = g_.find_weight(attr_string(g_.node(n.operands[0]), "name"));
-    const float* scale = floats(n.operands[1]);
-    const int64_t rows = y.shape[0], cols = y.shape[1];
-    const auto* bytes = reinterpret_cast<const uint8_t*>(payload->bytes.data());
-    if (attr_string(n, "format") == "int8") {
-      for (int64_t r = 0; r < rows; ++r) {
-        for (int64_t c = 0; c < cols; ++c) y.f32[static_cast<size_t>(r * cols + c)] = static_cast<float>(static_cast<int8_t>(bytes[r * cols + c])) * scale[r];
-      }
-      return;
-    }
-    const int64_t group = attr_int(n, "group");
-    for (int64_t r = 0; r < rows; ++r) {
-      for (int64_t c = 0; c < cols; ++c) {
-        const uint8_t byte = bytes[(r * cols + c) / 2];
-        const int nibble = (c % 2 == 0) ? (byte & 0xf) : (byte >> 4);
-        const int value = nibble >= 8 ? nibble - 16 : nibble;
-        y.f32[static_cast<size_t>(r * cols + c)] = static_cast<float>(value) * scale[r * (cols / group) + c / group];
-      }
+      float* gate = both.data() + r * 2 * f;
+      kernels::silu(gate, gate, f);
+      kernels::mul(gate, gate + f, y.f32.data() + r * f, f);
     }
   }
 

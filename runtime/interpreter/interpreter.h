@@ -41,6 +41,7 @@ class Interpreter {
   };
   const Graph& graph_;
   std::map<std::string, Weight> weights_;
+  std::map<ValueId, std::vector<float>> folded_;  // constants computed at load (dequantized weights)
 
   friend class Execution;
 };
