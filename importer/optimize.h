@@ -1,5 +1,6 @@
 // `loopvla optimize`: a loop-form file -> an optimized loop-form file (same schema; the optimized
-// IR in its metadata): the named pass list (default: fuse_qkv, fuse_gate_up, dce), then optional
+// IR in its metadata): the named pass list (default: fuse_qkv, fuse_gate_up, fold_norm_gamma, cse,
+// dce), then optional
 // weight-only quantization.
 #pragma once
 

@@ -2,6 +2,7 @@ add_library(loopvla_passes
   attach_heads.cpp
   dce.cpp
   flops.cpp
+  fold_cse.cpp
   fusion.cpp
   quantize.cpp
   loop_spec.cpp

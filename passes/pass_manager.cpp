@@ -39,6 +39,8 @@ const std::vector<Pass>& registered_passes() {
       {"dce", eliminate_dead_code},
       {"fuse_qkv", fuse_qkv},
       {"fuse_gate_up", fuse_gate_up},
+      {"fold_norm_gamma", fold_norm_gamma},
+      {"cse", eliminate_common_subexpressions},
   };
   return passes;
 }

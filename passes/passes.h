@@ -14,6 +14,11 @@ void fuse_qkv(Graph& graph);
 // silu(gate(x)) * up(x) -> gate_up_swiglu(x) with stacked weights.
 void fuse_gate_up(Graph& graph);
 
+// RMSNorm gains folded into the following linear weights where every user is such a linear.
+void fold_norm_gamma(Graph& graph);
+// Identical nodes (kind, operands, attributes, type) in one block computed once.
+void eliminate_common_subexpressions(Graph& graph);
+
 // Weight-only quantization of the decoder layers' linear weights (model.layers.*), embeddings and
 // heads kept in float unless their names match `include`. int8: symmetric per output channel;
 // int4: symmetric per group of `group` inputs. Weights matching `keep_f32` stay float.

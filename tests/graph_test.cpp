@@ -169,3 +169,56 @@ TEST(Interpreter, BadInputsAreNamed) {
 
 }  // namespace
 }  // namespace loopvla
+
+namespace loopvla {
+namespace {
+
+// x -> rms_norm(γ) -> linear(W) twice (the second a duplicate for CSE).
+Graph norm_linear_graph(const std::vector<float>& gamma, const std::vector<float>& w) {
+  Graph g;
+  g.add_weight("gamma", WeightRef{DType::kF32, {4}, std::as_bytes(std::span(gamma)), nullptr});
+  g.add_weight("w", WeightRef{DType::kF32, {3, 4}, std::as_bytes(std::span(w)), nullptr});
+  GraphBuilder b(g);
+  const ValueId x = b.input("x", {DType::kF32, {kSeqDim, 4}});
+  const ValueId n = b.rms_norm(x, b.weight("gamma"), 1e-6, "norm");
+  const ValueId y1 = b.linear(n, b.weight("w"), kNoValue, "proj");
+  const ValueId y2 = b.linear(n, b.weight("w"), kNoValue, "proj_again");
+  g.outputs().emplace_back("y", b.add(y1, y2, "sum"));
+  return g;
+}
+
+std::vector<float> run_x(const Graph& g) {
+  return Interpreter(g).run({{"x", HostTensor::floats({2, 4}, {0.3f, -1.7f, 2.2f, 0.9f, 5.0f, 0.1f, -0.6f, 1.3f})}}, {}).at("y").f32;
+}
+
+TEST(Passes, GammaFoldsOnlyWhereExactAndIsThenBitIdentical) {
+  const std::vector<float> w = {0.11f, -0.37f, 0.52f, 0.9f, 1.3f, -0.05f, 0.77f, -0.66f, 0.21f, 0.34f, -1.1f, 0.08f};
+  const std::vector<float> powers = {1.0f, 2.0f, 0.5f, 0.25f};
+  Graph g = norm_linear_graph(powers, w);
+  const auto before = run_x(g);
+  fold_norm_gamma(g);
+  verify_graph(g);
+  EXPECT_NE(g.find_weight("w.gamma_folded"), nullptr);
+  EXPECT_NE(g.find_weight("gamma.ones"), nullptr);
+  EXPECT_EQ(run_x(g), before) << "a power-of-two fold is exact";
+  const std::vector<float> arbitrary = {1.1f, 0.93f, 1.07f, 0.99f};
+  Graph h = norm_linear_graph(arbitrary, w);
+  fold_norm_gamma(h);
+  EXPECT_EQ(h.find_weight("w.gamma_folded"), nullptr) << "an inexact fold is not made";
+}
+
+TEST(Passes, CseMergesIdenticalNodes) {
+  const std::vector<float> w(12, 0.5f), gamma(4, 1.1f);
+  Graph g = norm_linear_graph(gamma, w);
+  const auto before = run_x(g);
+  eliminate_common_subexpressions(g);
+  eliminate_dead_code(g);
+  verify_graph(g);
+  int linears = 0;
+  for (ValueId id : g.top()) linears += g.node(id).kind == OpKind::kLinear;
+  EXPECT_EQ(linears, 1);
+  EXPECT_EQ(run_x(g), before);
+}
+
+}  // namespace
+}  // namespace loopvla
