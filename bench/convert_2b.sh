@@ -15,21 +15,7 @@ if [ ! -f "$model/config.json" ]; then
   "$loopvla" synth --preset qwen3-vl-2b --dtype bf16 --seed 1 -o "$model" > /dev/null
 fi
 
-measure() {  # prints "seconds peak_rss_anon_kib"
-  local start end pid peak=0 cur
-  start=$(date +%s.%N)
-  "$@" > /dev/null &
-  pid=$!
-  while kill -0 "$pid" 2> /dev/null; do
-    cur=$(awk '/^RssAnon/ {print $2}' "/proc/$pid/status" 2> /dev/null || echo 0)
-    [ -n "$cur" ] && [ "$cur" -gt "$peak" ] && peak=$cur
-    sleep 0.005
-  done
-  wait "$pid"
-  end=$(date +%s.%N)
-  echo "$(echo "$end - $start" | bc -l) $peak"
-}
-median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
+source "$root/bench/lib.sh"
 
 cat "$model/model.safetensors" > /dev/null
 cat_t=(); conv_t=(); dd_t=(); peaks=()

@@ -18,23 +18,7 @@ fi
 file="$model/model.safetensors"
 bytes=$(stat -c %s "$file")
 
-# Runs a command, printing "seconds peak_rss_anon_kib" (RssAnon polled every 5 ms).
-measure() {
-  local start end pid peak=0 cur
-  start=$(date +%s.%N)
-  "$@" > /dev/null &
-  pid=$!
-  while kill -0 "$pid" 2> /dev/null; do
-    cur=$(awk '/^RssAnon/ {print $2}' "/proc/$pid/status" 2> /dev/null || echo 0)
-    [ -n "$cur" ] && [ "$cur" -gt "$peak" ] && peak=$cur
-    sleep 0.005
-  done
-  wait "$pid"
-  end=$(date +%s.%N)
-  echo "$(echo "$end - $start" | bc -l) $peak"
-}
-
-median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
+source "$root/bench/lib.sh"
 
 cat "$file" > /dev/null  # warm the cache
 cat_times=(); inspect_times=(); peaks=()

@@ -6,5 +6,6 @@ add_executable(loopvla
   cmd_run.cpp
   cmd_synth.cpp
   cmd_verify.cpp
+  flag_lists.cpp
 )
 target_link_libraries(loopvla PRIVATE loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify CLI11::CLI11)

@@ -3,29 +3,11 @@
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/flag_lists.h"
 #include "importer/convert.h"
 #include "runtime/error.h"
 
 namespace loopvla::cli {
-namespace {
-
-std::vector<int64_t> parse_ids(const std::string& text, const char* flag) {
-  std::vector<int64_t> ids;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) {
-    try {
-      size_t used = 0;
-      ids.push_back(std::stoll(item, &used));
-      if (used != item.size()) throw std::invalid_argument(item);
-    } catch (const std::exception&) {
-      throw InputError(std::string(flag) + ": '" + item + "' is not an integer");
-    }
-  }
-  return ids;
-}
-
-}  // namespace
 
 Command add_convert(CLI::App& app) {
   struct Args {
@@ -63,8 +45,8 @@ Command add_convert(CLI::App& app) {
     LoopSpec& spec = args->options.spec;
     spec.heads = !args->no_heads;
     if (args->no_heads && !args->heads.empty()) throw InputError("--heads and --no-heads contradict each other");
-    if (!args->action_ids.empty()) spec.action_token_ids = parse_ids(args->action_ids, "--action-token-ids");
-    if (!args->sufficiency_ids.empty()) spec.sufficiency_token_ids = parse_ids(args->sufficiency_ids, "--sufficiency-token-ids");
+    if (!args->action_ids.empty()) spec.action_token_ids = parse_int_list(args->action_ids, "--action-token-ids");
+    if (!args->sufficiency_ids.empty()) spec.sufficiency_token_ids = parse_int_list(args->sufficiency_ids, "--sufficiency-token-ids");
     args->options.heads_path = args->heads;
     if (!args->print_after.empty()) args->options.passes.print_after.insert(args->print_after);
     args->options.passes.time_passes = args->time_passes;

@@ -3,6 +3,7 @@
 #include <sstream>
 
 #include "cli/commands.h"
+#include "cli/flag_lists.h"
 #include "graph/text_format.h"
 #include "importer/model_loader.h"
 #include "passes/pass_manager.h"
@@ -12,31 +13,6 @@
 
 namespace loopvla::cli {
 namespace {
-
-std::vector<int64_t> parse_token_list(const std::string& text) {
-  std::vector<int64_t> tokens;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) {
-    try {
-      size_t used = 0;
-      tokens.push_back(std::stoll(item, &used));
-      if (used != item.size()) throw std::invalid_argument(item);
-    } catch (const std::exception&) {
-      throw InputError("--tokens: '" + item + "' is not an integer");
-    }
-  }
-  if (tokens.empty()) throw InputError("--tokens: no tokens given");
-  return tokens;
-}
-
-std::vector<std::string> split_names(const std::string& text) {
-  std::vector<std::string> names;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) if (!item.empty()) names.push_back(item);
-  return names;
-}
 
 std::string join(const std::vector<float>& values) {
   std::ostringstream out;
@@ -79,7 +55,7 @@ Command add_run(CLI::App& app) {
     if (!args->inputs.empty()) {
       inputs = read_tensor_file(args->inputs);
     } else {
-      const auto tokens = parse_token_list(args->tokens);
+      const auto tokens = parse_int_list(args->tokens, "--tokens");
       inputs["input_ids"] = HostTensor::ints({static_cast<int64_t>(tokens.size())}, tokens);
     }
     complete_inputs(graph, inputs);
@@ -90,7 +66,7 @@ Command add_run(CLI::App& app) {
     auto outputs = Interpreter(graph).run(inputs, options);
     if (!args->outputs.empty()) {
       std::map<std::string, HostTensor> kept;
-      for (const auto& name : split_names(args->outputs)) {
+      for (const auto& name : split_list(args->outputs)) {
         const auto it = outputs.find(name);
         if (it == outputs.end()) throw InputError("--outputs: the model has no output '" + name + "'");
         kept[name] = std::move(it->second);
@@ -121,9 +97,9 @@ Command add_print(CLI::App& app) {
   return [args] {
     Graph graph = load_graph(args->model);
     PassManager manager;
-    for (const auto& name : split_names(args->passes)) manager.add(find_pass(name));
+    for (const auto& name : split_list(args->passes)) manager.add(find_pass(name));
     PassOptions options;
-    for (const auto& name : split_names(args->print_after)) {
+    for (const auto& name : split_list(args->print_after)) {
       if (name != "all") find_pass(name);
       options.print_after.insert(name);
     }
