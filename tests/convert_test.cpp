@@ -14,6 +14,8 @@
 #include "importer/model_loader.h"
 #include "importer/synth.h"
 #include "importer/tensor_io.h"
+#include "graph/text_format.h"
+#include "importer/safetensors.h"
 #include "runtime/error.h"
 #include "runtime/interpreter/interpreter.h"
 #include "tests/test_util.h"
@@ -198,6 +200,31 @@ TEST(Convert, PlaceholderCountMismatchIsARunError) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("input_ids hold 2 tokens with id 254"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("needs exactly 8"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace loopvla
+
+namespace loopvla {
+namespace {
+
+// Every graph the conversion and optimization write round-trips through its text form.
+TEST(Convert, LoopAndOptimizedGraphsRoundTripThroughText) {
+  test::ScratchDir dir;
+  write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3-vl"), {DType::kBF16, 5}, dir.file("hf"));
+  for (const char* head : {"cross_attention", "mlp"}) {
+    ConvertOptions o;
+    o.spec.anchor_layers = 1;
+    o.spec.loop_layers = 2;
+    o.spec.iterations = 3;
+    o.spec.sufficiency_head = head;
+    o.spec.visual_tokens = 4;
+    const std::string path = dir.file(std::string(head) + ".safetensors");
+    convert_checkpoint(dir.file("hf"), path, o);
+    const SafetensorsFile file(path);
+    const std::string text = file.metadata().at("loopvla.graph");
+    EXPECT_EQ(print_graph(load_graph(path)), text) << head;
+  }
 }
 
 }  // namespace
