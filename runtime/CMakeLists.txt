@@ -12,4 +12,17 @@ add_library(loopvla_runtime
 target_include_directories(loopvla_runtime PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(loopvla_runtime PUBLIC Threads::Threads PRIVATE Eigen3::Eigen)
 
+# Only kernels_fast.cpp includes Eigen, so compiling that one file for the build machine's ISA
+# (AVX2/FMA, AVX-512 where present) cannot leak wider instructions into the rest of the program
+# through shared template instances. Builds happen on the machine that runs them (scripts/build.sh);
+# turn this off to build a binary for another CPU.
+if(LOOPVLA_NATIVE_KERNELS)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag(-march=native LOOPVLA_HAS_MARCH_NATIVE)
+  if(LOOPVLA_HAS_MARCH_NATIVE)
+    # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them.
+    set_source_files_properties(kernels_fast.cpp PROPERTIES COMPILE_OPTIONS "-march=native;-Wno-maybe-uninitialized")
+  endif()
+endif()
+
 add_subdirectory(interpreter)
