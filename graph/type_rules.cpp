@@ -67,7 +67,15 @@ Type infer_linear(const Graph& g, const Node& node) {
 }
 
 Type infer_rope(const Graph& g, const Node& node) {
-  expect_operands(node, 2, 2);
+  expect_operands(node, 2, 4);
+  if (node.operands.size() == 3) fail(node, "takes both cos and sin tables or neither");
+  if (node.operands.size() == 4) {
+    const int64_t pairs = operand_type(g, node, 0).dims.back() / 2;
+    for (size_t i = 2; i < 4; ++i) {
+      const Type& t = operand_type(g, node, i);
+      if (t.dtype != DType::kF32 || t.rank() != 2 || t.dims[1] != pairs) fail(node, "tables must be f32[positions, head_dim/2]");
+    }
+  }
   const Type& x = operand_type(g, node, 0);
   const Type& pos = operand_type(g, node, 1);
   expect_f32(node, x, "input");

@@ -3,6 +3,7 @@ add_library(loopvla_passes
   dce.cpp
   flops.cpp
   fold_cse.cpp
+  fold_constants.cpp
   fusion.cpp
   quantize.cpp
   loop_spec.cpp
@@ -10,4 +11,4 @@ add_library(loopvla_passes
   memory_plan.cpp
   pass_manager.cpp
 )
-target_link_libraries(loopvla_passes PUBLIC loopvla_graph)
+target_link_libraries(loopvla_passes PUBLIC loopvla_graph loopvla_runtime)

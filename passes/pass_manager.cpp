@@ -41,6 +41,7 @@ const std::vector<Pass>& registered_passes() {
       {"fuse_gate_up", fuse_gate_up},
       {"fold_norm_gamma", fold_norm_gamma},
       {"cse", eliminate_common_subexpressions},
+      {"fold_constants", fold_constants},
   };
   return passes;
 }

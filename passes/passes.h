@@ -16,6 +16,8 @@ void fuse_gate_up(Graph& graph);
 
 // RMSNorm gains folded into the following linear weights where every user is such a linear.
 void fold_norm_gamma(Graph& graph);
+// RoPE cos/sin tables and loop-index encodings become constant tables (bit-identical results).
+void fold_constants(Graph& graph);
 // Identical nodes (kind, operands, attributes, type) in one block computed once.
 void eliminate_common_subexpressions(Graph& graph);
 

@@ -44,6 +44,16 @@ std::vector<double> rope_inverse_frequencies(const RopeParams& p);
 // picks each pair's axis by mrope_section, interleaved or in chunks). Angles in double.
 void rope_tables(const RopeParams& p, const int64_t* positions, int64_t seq, float* cos_out, float* sin_out);
 
+// As rope_tables, reading angles of positions below `table_rows` from precomputed 1-D tables
+// [table_rows, head_dim/2] (built by rope_tables over 0..table_rows-1, so the values are the same
+// bits) and computing the rest.
+void rope_tables_lookup(const RopeParams& p, const int64_t* positions, int64_t seq, const float* cos_table, const float* sin_table,
+                        int64_t table_rows, float* cos_out, float* sin_out);
+
+// LoopVLA's loop-index encoding PE(n) for iteration n (1-based): out[2i] = sin(n / base^(2i/dim)),
+// out[2i+1] = cos(n / base^(2i/dim)).
+void loop_index_encoding(int64_t iteration, int64_t dim, double base, float* out);
+
 // Rotate-half RoPE in place on x[seq, heads, head_dim] with tables from rope_tables.
 void rope_apply(float* x, int64_t seq, int64_t heads, int64_t head_dim, const float* cos_t, const float* sin_t);
 

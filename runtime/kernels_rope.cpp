@@ -61,6 +61,33 @@ void rope_tables(const RopeParams& p, const int64_t* positions, int64_t seq, flo
   }
 }
 
+void rope_tables_lookup(const RopeParams& p, const int64_t* positions, int64_t seq, const float* cos_table, const float* sin_table,
+                        int64_t table_rows, float* cos_out, float* sin_out) {
+  const std::vector<double> inv = rope_inverse_frequencies(p);
+  const int64_t pairs = p.head_dim / 2;
+  for (int64_t t = 0; t < seq; ++t) {
+    for (int64_t j = 0; j < pairs; ++j) {
+      const int64_t pos = positions[axis_of_pair(p, j) * seq + t];
+      if (pos >= 0 && pos < table_rows) {
+        cos_out[t * pairs + j] = cos_table[pos * pairs + j];
+        sin_out[t * pairs + j] = sin_table[pos * pairs + j];
+      } else {
+        const double angle = static_cast<double>(pos) * inv[static_cast<size_t>(j)];
+        cos_out[t * pairs + j] = static_cast<float>(std::cos(angle));
+        sin_out[t * pairs + j] = static_cast<float>(std::sin(angle));
+      }
+    }
+  }
+}
+
+void loop_index_encoding(int64_t iteration, int64_t dim, double base, float* out) {
+  for (int64_t i = 0; i < dim / 2; ++i) {
+    const double angle = static_cast<double>(iteration) / std::pow(base, static_cast<double>(2 * i) / static_cast<double>(dim));
+    out[2 * i] = static_cast<float>(std::sin(angle));
+    out[2 * i + 1] = static_cast<float>(std::cos(angle));
+  }
+}
+
 void rope_apply(float* x, int64_t seq, int64_t heads, int64_t head_dim, const float* cos_t, const float* sin_t) {
   const int64_t half = head_dim / 2;
   for (int64_t t = 0; t < seq; ++t) {

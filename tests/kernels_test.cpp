@@ -149,3 +149,30 @@ TEST(Kernels, ActivationsMatchDefinitions) {
 
 }  // namespace
 }  // namespace loopvla
+
+namespace loopvla {
+namespace {
+
+TEST(Kernels, RopeTableLookupEqualsComputingAndFallsBackPastTheTable) {
+  kernels::RopeParams p;
+  p.theta = 5e6;
+  p.head_dim = 12;
+  p.mrope_section = {2, 2, 2};
+  p.mrope_interleaved = true;
+  kernels::RopeParams flat = p;
+  flat.mrope_section.clear();
+  const int64_t rows = 16;
+  std::vector<int64_t> table_positions(rows);
+  for (int64_t i = 0; i < rows; ++i) table_positions[static_cast<size_t>(i)] = i;
+  std::vector<float> cos_table(rows * 6), sin_table(rows * 6);
+  kernels::rope_tables(flat, table_positions.data(), rows, cos_table.data(), sin_table.data());
+  const std::vector<int64_t> positions = {0, 5, 15, 3, 9, 40, 7, 2, 16};  // [3, 3]: 40 and 16 lie past the table
+  std::vector<float> want_cos(18), want_sin(18), got_cos(18), got_sin(18);
+  kernels::rope_tables(p, positions.data(), 3, want_cos.data(), want_sin.data());
+  kernels::rope_tables_lookup(p, positions.data(), 3, cos_table.data(), sin_table.data(), rows, got_cos.data(), got_sin.data());
+  EXPECT_EQ(got_cos, want_cos);
+  EXPECT_EQ(got_sin, want_sin);
+}
+
+}  // namespace
+}  // namespace loopvla

@@ -1,5 +1,5 @@
 // Optimization passes against the unoptimized graph. Budgets: fusion <= 1e-6 relative (measured:
-// bit-identical); int8 and int4 round-to-nearest are pinned at their measured error on the small
+// bit-identical on this model; 6e-7 on tiny shapes, where the wider GEMM sums in another order); int8 and int4 round-to-nearest are pinned at their measured error on the small
 // synth loop model so that regressions show (issue 6's int8 budget of cosine >= 0.9999 is not met
 // yet by round-to-nearest: measured 0.99988).
 #include <gtest/gtest.h>
@@ -184,6 +184,38 @@ TEST(MemoryPlan, NoTwoLiveBuffersShareBytesAndTheCheckerCatchesOverlap) {
     }
   }
   FAIL() << "no simultaneously live pair found";
+}
+
+}  // namespace
+}  // namespace loopvla
+
+namespace loopvla {
+namespace {
+
+TEST(Optimize, FoldedConstantsAreBitIdentical) {
+  test::ScratchDir dir;
+  write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3-vl"), {DType::kBF16, 8}, dir.file("hf"));
+  ConvertOptions c;
+  c.spec.anchor_layers = 1;
+  c.spec.loop_layers = 2;
+  c.spec.iterations = 4;
+  convert_checkpoint(dir.file("hf"), dir.file("plain.safetensors"), c);
+  OptimizeOptions o;
+  o.passes = "fold_constants";
+  optimize_model(dir.file("plain.safetensors"), dir.file("folded.safetensors"), o);
+  const Graph plain = load_graph(dir.file("plain.safetensors")), folded = load_graph(dir.file("folded.safetensors"));
+  EXPECT_NE(folded.find_weight("constants.rope0.cos"), nullptr);
+  EXPECT_NE(folded.find_weight("constants.heads.sufficiency.loop_pe"), nullptr);
+  std::vector<int64_t> ids;
+  for (int i = 0; i < 20; ++i) ids.push_back(i * 7 % 250);
+  ids.insert(ids.end(), 8, 254);
+  ids.insert(ids.end(), 3, 255);
+  std::map<std::string, HostTensor> in = {{"input_ids", HostTensor::ints({static_cast<int64_t>(ids.size())}, ids)}};
+  complete_inputs(plain, in);
+  RunOptions r;
+  r.recipe = "optimal";
+  const auto a = Interpreter(plain).run(in, r), b = Interpreter(folded).run(in, r);
+  for (const char* out : {"actions", "halting_s", "hidden_states"}) EXPECT_EQ(a.at(out).f32, b.at(out).f32) << out;
 }
 
 }  // namespace

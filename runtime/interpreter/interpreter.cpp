@@ -305,7 +305,12 @@ class Execution {
     const int64_t heads = y.shape[1], head_dim = y.shape[2];
     const kernels::RopeParams p = rope_params(n, head_dim);
     std::vector<float> cos_t(static_cast<size_t>(seq_ * head_dim / 2)), sin_t(cos_t.size());
-    kernels::rope_tables(p, value(n.operands[1]).i64.data(), seq_, cos_t.data(), sin_t.data());
+    if (n.operands.size() == 4) {  // constant tables folded by fold_constants
+      kernels::rope_tables_lookup(p, value(n.operands[1]).i64.data(), seq_, floats(n.operands[2]), floats(n.operands[3]),
+                                  g_.node(n.operands[2]).type.dims[0], cos_t.data(), sin_t.data());
+    } else {
+      kernels::rope_tables(p, value(n.operands[1]).i64.data(), seq_, cos_t.data(), sin_t.data());
+    }
     kernels::rope_apply(y.f32.data(), seq_, heads, head_dim, cos_t.data(), sin_t.data());
   }
 
@@ -404,29 +409,25 @@ class Execution {
     }
   }
 
-  // PE(n)[2i] = sin(n / base^(2i/dim)), PE(n)[2i+1] = cos(n / base^(2i/dim)), n = index + 1.
   void run_loop_index_encoding(ValueId id) {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
-    const double iteration = static_cast<double>(value(n.operands[0]).i64.at(0) + 1);
-    const int64_t dim = y.shape[0];
-    const double base = attr_float(n, "base");
-    for (int64_t i = 0; i < dim / 2; ++i) {
-      const double angle = iteration / std::pow(base, static_cast<double>(2 * i) / static_cast<double>(dim));
-      y.f32[static_cast<size_t>(2 * i)] = static_cast<float>(std::sin(angle));
-      y.f32[static_cast<size_t>(2 * i + 1)] = static_cast<float>(std::cos(angle));
-    }
+    kernels::loop_index_encoding(value(n.operands[0]).i64.at(0) + 1, y.shape[0], attr_float(n, "base"), y.f32.data());
   }
 
+  // Row `iteration` of a stack (a per-iteration output, or a folded constant table); iterations
+  // count from index_base (default 1).
   void run_select_row(ValueId id) {
     const Node& n = g_.node(id);
-    const HostTensor& stack = value(n.operands[0]);
-    const int64_t iteration = value(n.operands[1]).i64.at(0);
-    if (iteration < 1 || iteration > stack.shape[0]) throw std::logic_error(n.name + ": iteration outside the stack");
+    const int64_t rows = g_.node(n.operands[0]).kind == OpKind::kWeight ? g_.node(n.operands[0]).type.dims[0] : value(n.operands[0]).shape[0];
+    const int64_t base = n.attrs.count("index_base") ? attr_int(n, "index_base") : 1;
+    const int64_t row = value(n.operands[1]).i64.at(0) - base;
+    if (row < 0 || row >= rows) throw std::logic_error(n.name + ": iteration outside the stack");
     HostTensor& y = fresh(id);
     const size_t width = y.f32.size();
-    std::memcpy(y.f32.data(), stack.f32.data() + static_cast<size_t>(iteration - 1) * width, width * sizeof(float));
+    std::memcpy(y.f32.data(), floats(n.operands[0]) + static_cast<size_t>(row) * width, width * sizeof(float));
   }
+
 
   void run_loop(ValueId id) {
     const Node& n = g_.node(id);

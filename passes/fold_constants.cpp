@@ -1,0 +1,111 @@
+// fold_constants: values that depend on nothing a control step supplies become constant weights.
+//  - RoPE cos/sin: one pair of 1-D tables [positions, head_dim/2] per distinct rope configuration,
+//    for positions below min(seq_bound, kMaxTablePositions); rope reads them (M-RoPE picks each
+//    pair's axis at run time) and computes positions past the table as before.
+//  - Loop-index encodings: PE(1..N) as a table [N, dim] read by select_row with the loop index.
+// Tables are filled by the same kernels that computed the values, so results are bit-identical.
+#include <algorithm>
+#include <functional>
+#include <memory>
+
+#include "passes/passes.h"
+#include "runtime/kernels.h"
+
+namespace loopvla {
+namespace {
+
+constexpr int64_t kMaxTablePositions = 8192;
+
+ValueId add_table(Graph& g, const std::string& name, std::vector<int64_t> shape, std::shared_ptr<std::vector<float>> data) {
+  if (const WeightRef* existing = g.find_weight(name)) {
+    for (ValueId id : g.top()) {
+      if (g.node(id).kind == OpKind::kWeight && attr_string(g.node(id), "name") == name) return id;
+    }
+    (void)existing;
+  }
+  g.add_weight(name, WeightRef{DType::kF32, shape, std::as_bytes(std::span<const float>(*data)), nullptr});
+  g.keep_alive(data);
+  Node n;
+  n.kind = OpKind::kWeight;
+  n.type = {DType::kF32, std::move(shape)};
+  n.attrs["name"] = name;
+  const ValueId id = g.add_node(std::move(n));
+  g.top().insert(g.top().begin(), id);
+  return id;
+}
+
+kernels::RopeParams one_dimensional(const Node& rope, int64_t head_dim) {
+  kernels::RopeParams p;
+  p.theta = attr_float(rope, "theta");
+  p.head_dim = head_dim;
+  const std::string& type = attr_string(rope, "rope_type");
+  if (type == "linear") p.scaling = kernels::RopeParams::Scaling::kLinear;
+  if (type == "llama3") p.scaling = kernels::RopeParams::Scaling::kLlama3;
+  if (p.scaling != kernels::RopeParams::Scaling::kNone) p.factor = attr_float(rope, "factor");
+  if (p.scaling == kernels::RopeParams::Scaling::kLlama3) {
+    p.low_freq_factor = attr_float(rope, "low_freq_factor");
+    p.high_freq_factor = attr_float(rope, "high_freq_factor");
+    p.original_max_positions = attr_float(rope, "original_max_positions");
+  }
+  return p;
+}
+
+// The attributes that decide a rope table's values (not the M-RoPE axis choice).
+std::string table_key(const Node& rope, int64_t head_dim) {
+  std::string key = "d" + std::to_string(head_dim);
+  for (const char* a : {"theta", "rope_type", "factor", "low_freq_factor", "high_freq_factor", "original_max_positions"}) {
+    if (rope.attrs.count(a)) key += std::string(".") + a + "=" + (std::holds_alternative<std::string>(rope.attrs.at(a)) ? std::get<std::string>(rope.attrs.at(a)) : std::to_string(attr_float(rope, a)));
+  }
+  return key;
+}
+
+void for_each_node(Graph& g, const std::vector<ValueId>& block, const std::function<void(ValueId, ValueId)>& fn, ValueId loop) {
+  for (ValueId id : block) {
+    fn(id, loop);
+    if (g.node(id).region) for_each_node(g, g.node(id).region->nodes, fn, id);
+  }
+}
+
+}  // namespace
+
+void fold_constants(Graph& g) {
+  const int64_t rows = std::min(g.seq_bound(), kMaxTablePositions);
+  std::map<std::string, std::pair<ValueId, ValueId>> rope_tables;
+  int table_count = 0;
+  std::vector<std::pair<ValueId, ValueId>> work;  // (node, enclosing loop)
+  for_each_node(g, g.top(), [&](ValueId id, ValueId loop) { work.emplace_back(id, loop); }, kNoValue);
+  for (const auto& [id, loop] : work) {
+    const OpKind kind = g.node(id).kind;
+    if (kind == OpKind::kRope && g.node(id).operands.size() == 2) {
+      const int64_t head_dim = g.node(id).type.dims[2];
+      const std::string key = table_key(g.node(id), head_dim);
+      if (!rope_tables.count(key)) {
+        const kernels::RopeParams p = one_dimensional(g.node(id), head_dim);
+        std::vector<int64_t> positions(static_cast<size_t>(rows));
+        for (int64_t i = 0; i < rows; ++i) positions[static_cast<size_t>(i)] = i;
+        auto cos_t = std::make_shared<std::vector<float>>(static_cast<size_t>(rows * head_dim / 2));
+        auto sin_t = std::make_shared<std::vector<float>>(cos_t->size());
+        kernels::rope_tables(p, positions.data(), rows, cos_t->data(), sin_t->data());
+        const std::string base = "constants.rope" + std::to_string(table_count++);
+        const ValueId c = add_table(g, base + ".cos", {rows, head_dim / 2}, cos_t);
+        const ValueId s = add_table(g, base + ".sin", {rows, head_dim / 2}, sin_t);
+        rope_tables[key] = {c, s};
+      }
+      g.node(id).operands.push_back(rope_tables[key].first);
+      g.node(id).operands.push_back(rope_tables[key].second);
+    } else if (kind == OpKind::kLoopIndexEncoding && loop != kNoValue && g.node(id).operands[0] == g.node(loop).region->args.back()) {
+      const int64_t bound = attr_int(g.node(loop), "bound");
+      const int64_t dim = attr_int(g.node(id), "dim");
+      const double base = attr_float(g.node(id), "base");
+      auto table = std::make_shared<std::vector<float>>(static_cast<size_t>(bound * dim));
+      for (int64_t n = 1; n <= bound; ++n) kernels::loop_index_encoding(n, dim, base, table->data() + (n - 1) * dim);
+      const ValueId t = add_table(g, "constants." + g.node(id).name, {bound, dim}, table);
+      Node& node = g.node(id);
+      node.kind = OpKind::kSelectRow;
+      node.operands = {t, node.operands[0]};
+      node.attrs = {{"index_base", int64_t{0}}};
+    }
+  }
+}
+
+}  // namespace loopvla
