@@ -2,3 +2,7 @@
 add_executable(fuzz_safetensors fuzz_safetensors.cpp)
 target_link_libraries(fuzz_safetensors PRIVATE loopvla_importer)
 target_link_options(fuzz_safetensors PRIVATE -fsanitize=fuzzer)
+
+add_executable(fuzz_graph_text fuzz_graph_text.cpp)
+target_link_libraries(fuzz_graph_text PRIVATE loopvla_graph)
+target_link_options(fuzz_graph_text PRIVATE -fsanitize=fuzzer)

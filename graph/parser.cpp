@@ -208,7 +208,9 @@ class Parser {
         take();
         t.dims.push_back(kSeqDim);
       } else {
-        t.dims.push_back(parse_int());
+        const int64_t d = parse_int();
+        if (d < 1 || d > (int64_t{1} << 40)) fail("dimension " + std::to_string(d) + " is outside 1..2^40");
+        t.dims.push_back(d);
       }
     }
     expect_punct("]");

@@ -34,12 +34,13 @@ void expect_float(const Node& node, const Type& t, const char* what) {
 }
 
 // Element count as (fixed product, number of S dims): S is symbolic, so counts compare by both.
+// Dims come from untrusted text too: products are overflow-checked (-1 stands for overflow).
 std::pair<int64_t, int> symbolic_count(const std::vector<int64_t>& dims) {
   int64_t fixed = 1;
   int seq = 0;
   for (int64_t d : dims) {
     if (d == kSeqDim) ++seq;
-    else fixed *= d;
+    else if (__builtin_mul_overflow(fixed, d, &fixed)) return {-1, seq};
   }
   return {fixed, seq};
 }
@@ -157,7 +158,7 @@ Type infer_reshape(const Graph& g, const Node& node) {
   for (int64_t d : shape) {
     if (d < 1 && d != kSeqDim) fail(node, "shape entries must be positive or S");
   }
-  if (symbolic_count(shape) != symbolic_count(x.dims)) fail(node, "cannot reshape " + type_to_string(x) + " to " + type_to_string({DType::kF32, shape}));
+  if (symbolic_count(shape).first < 0 || symbolic_count(shape) != symbolic_count(x.dims)) fail(node, "cannot reshape " + type_to_string(x) + " to " + type_to_string({DType::kF32, shape}));
   return {DType::kF32, shape};
 }
 
@@ -318,7 +319,7 @@ Type infer_type(const Graph& g, const Node& node) {
       expect_f32(node, x, "input");
       const int64_t start = attr_int(node, "start"), count = attr_int(node, "count");
       if (x.rank() != 2 || x.dims[0] == kSeqDim) fail(node, "input must be [K, H] with K fixed");
-      if (start < 0 || count < 1 || start + count > x.dims[0]) fail(node, "rows " + std::to_string(start) + ".." + std::to_string(start + count) + " are outside " + type_to_string(x));
+      if (start < 0 || count < 1 || start > x.dims[0] - count) fail(node, "rows from " + std::to_string(start) + " (" + std::to_string(count) + " of them) are outside " + type_to_string(x));
       return {DType::kF32, {count, x.dims[1]}};
     }
     case OpKind::kSliceCols: {
@@ -326,7 +327,7 @@ Type infer_type(const Graph& g, const Node& node) {
       Type x = operand_type(g, node, 0);
       expect_f32(node, x, "input");
       const int64_t start = attr_int(node, "start"), count = attr_int(node, "count");
-      if (x.rank() < 1 || start < 0 || count < 1 || start + count > x.dims.back()) fail(node, "columns outside " + type_to_string(x));
+      if (x.rank() < 1 || start < 0 || count < 1 || start > x.dims.back() - count) fail(node, "columns outside " + type_to_string(x));
       x.dims.back() = count;
       return x;
     }
@@ -355,7 +356,7 @@ Type infer_type(const Graph& g, const Node& node) {
     case OpKind::kLoopHalting: return infer_loop_halting(g, node);
     case OpKind::kLoop: {
       if (node.operands.empty()) fail(node, "needs at least one carried value");
-      if (attr_int(node, "bound") < 1) fail(node, "bound must be at least 1");
+      if (attr_int(node, "bound") < 1 || attr_int(node, "bound") > (int64_t{1} << 20)) fail(node, "bound must be within 1..2^20");
       if (node.attrs.count("recipe")) check_halting_attributes(g, node);
       return operand_type(g, node, 0);
     }

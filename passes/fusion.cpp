@@ -126,7 +126,8 @@ void fuse_qkv(Graph& g) {
     }
     const auto at = std::find(block->begin(), block->end(), m.q);
     block->insert(at, inserted.begin(), inserted.end());
-    std::erase_if(*block, [&](ValueId id) { return id == m.q || id == m.k || id == m.v; });
+    const QkvMatch fused_away = m;  // clang 14 cannot capture structured bindings
+    std::erase_if(*block, [&](ValueId id) { return id == fused_away.q || id == fused_away.k || id == fused_away.v; });
   }
 }
 

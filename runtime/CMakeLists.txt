@@ -20,8 +20,12 @@ if(LOOPVLA_NATIVE_KERNELS)
   include(CheckCXXCompilerFlag)
   check_cxx_compiler_flag(-march=native LOOPVLA_HAS_MARCH_NATIVE)
   if(LOOPVLA_HAS_MARCH_NATIVE)
-    # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them.
-    set_source_files_properties(kernels_fast.cpp PROPERTIES COMPILE_OPTIONS "-march=native;-Wno-maybe-uninitialized")
+    set(native_options -march=native)
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+      # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them.
+      list(APPEND native_options -Wno-maybe-uninitialized)
+    endif()
+    set_source_files_properties(kernels_fast.cpp PROPERTIES COMPILE_OPTIONS "${native_options}")
   endif()
 endif()
 

@@ -98,7 +98,7 @@ TEST(GraphVerifier, RejectsBrokenGraphs) {
   const std::vector<Case> cases = {
       {"add(%3, %5)", "add(%3, %7)", "is not defined"},                       // use before definition
       {": f32[S, 2] \"body.out\"", ": f32[S, 3] \"body.out\"", "declared type f32[S, 3]"},
-      {"bound = 3", "bound = 0", "bound must be at least 1"},
+      {"bound = 3", "bound = 0", "bound must be within 1..2^20"},
       {"weight @w : f32[2, 2]", "weight @w : f32[2, 3]", "weight @w is f32[2, 2]"},
       {"weight @w", "weight @missing", "not in the weight table"},
       {"  yield(%6, %6)\n", "", "must end with yield"},
