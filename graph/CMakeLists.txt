@@ -1,5 +1,6 @@
 add_library(loopvla_graph
   builder.cpp
+  constants.cpp
   ir.cpp
   parser.cpp
   printer.cpp

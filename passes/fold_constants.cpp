@@ -8,6 +8,7 @@
 #include <functional>
 #include <memory>
 
+#include "graph/constants.h"
 #include "passes/passes.h"
 #include "runtime/kernels.h"
 
@@ -16,37 +17,10 @@ namespace {
 
 constexpr int64_t kMaxTablePositions = 8192;
 
-ValueId add_table(Graph& g, const std::string& name, std::vector<int64_t> shape, std::shared_ptr<std::vector<float>> data) {
-  if (const WeightRef* existing = g.find_weight(name)) {
-    for (ValueId id : g.top()) {
-      if (g.node(id).kind == OpKind::kWeight && attr_string(g.node(id), "name") == name) return id;
-    }
-    (void)existing;
-  }
-  g.add_weight(name, WeightRef{DType::kF32, shape, std::as_bytes(std::span<const float>(*data)), nullptr});
-  g.keep_alive(data);
-  Node n;
-  n.kind = OpKind::kWeight;
-  n.type = {DType::kF32, std::move(shape)};
-  n.attrs["name"] = name;
-  const ValueId id = g.add_node(std::move(n));
-  g.top().insert(g.top().begin(), id);
-  return id;
-}
-
+// The 1-D parameters: a table row depends only on the position value, not on the M-RoPE axis.
 kernels::RopeParams one_dimensional(const Node& rope, int64_t head_dim) {
-  kernels::RopeParams p;
-  p.theta = attr_float(rope, "theta");
-  p.head_dim = head_dim;
-  const std::string& type = attr_string(rope, "rope_type");
-  if (type == "linear") p.scaling = kernels::RopeParams::Scaling::kLinear;
-  if (type == "llama3") p.scaling = kernels::RopeParams::Scaling::kLlama3;
-  if (p.scaling != kernels::RopeParams::Scaling::kNone) p.factor = attr_float(rope, "factor");
-  if (p.scaling == kernels::RopeParams::Scaling::kLlama3) {
-    p.low_freq_factor = attr_float(rope, "low_freq_factor");
-    p.high_freq_factor = attr_float(rope, "high_freq_factor");
-    p.original_max_positions = attr_float(rope, "original_max_positions");
-  }
+  kernels::RopeParams p = rope_params_of(rope, head_dim);
+  p.mrope_section.clear();
   return p;
 }
 
@@ -87,8 +61,8 @@ void fold_constants(Graph& g) {
         auto sin_t = std::make_shared<std::vector<float>>(cos_t->size());
         kernels::rope_tables(p, positions.data(), rows, cos_t->data(), sin_t->data());
         const std::string base = "constants.rope" + std::to_string(table_count++);
-        const ValueId c = add_table(g, base + ".cos", {rows, head_dim / 2}, cos_t);
-        const ValueId s = add_table(g, base + ".sin", {rows, head_dim / 2}, sin_t);
+        const ValueId c = add_constant(g, base + ".cos", DType::kF32, {rows, head_dim / 2}, cos_t);
+        const ValueId s = add_constant(g, base + ".sin", DType::kF32, {rows, head_dim / 2}, sin_t);
         rope_tables[key] = {c, s};
       }
       g.node(id).operands.push_back(rope_tables[key].first);
@@ -99,7 +73,7 @@ void fold_constants(Graph& g) {
       const double base = attr_float(g.node(id), "base");
       auto table = std::make_shared<std::vector<float>>(static_cast<size_t>(bound * dim));
       for (int64_t n = 1; n <= bound; ++n) kernels::loop_index_encoding(n, dim, base, table->data() + (n - 1) * dim);
-      const ValueId t = add_table(g, "constants." + g.node(id).name, {bound, dim}, table);
+      const ValueId t = add_constant(g, "constants." + g.node(id).name, DType::kF32, {bound, dim}, table);
       Node& node = g.node(id);
       node.kind = OpKind::kSelectRow;
       node.operands = {t, node.operands[0]};

@@ -10,6 +10,7 @@
 #include <memory>
 #include <set>
 
+#include "graph/constants.h"
 #include "passes/passes.h"
 
 namespace loopvla {
@@ -31,18 +32,6 @@ std::map<ValueId, std::vector<ValueId>> users_of(Graph& g) {
   });
   for (const auto& [name, id] : g.outputs()) users[id].push_back(kNoValue);
   return users;
-}
-
-ValueId add_f32_weight(Graph& g, const std::string& name, std::vector<int64_t> shape, std::shared_ptr<std::vector<float>> data) {
-  g.add_weight(name, WeightRef{DType::kF32, shape, std::as_bytes(std::span<const float>(*data)), nullptr});
-  g.keep_alive(data);
-  Node n;
-  n.kind = OpKind::kWeight;
-  n.type = {DType::kF32, std::move(shape)};
-  n.attrs["name"] = name;
-  const ValueId id = g.add_node(std::move(n));
-  g.top().insert(g.top().begin(), id);
-  return id;
 }
 
 std::vector<float> as_f32(const WeightRef& w) {
@@ -91,18 +80,12 @@ void fold_norm_gamma(Graph& g) {
         auto data = std::make_shared<std::vector<float>>(as_f32(w));
         const size_t cols = static_cast<size_t>(w.shape[1]);
         for (size_t i = 0; i < data->size(); ++i) (*data)[i] *= gamma[i % cols];
-        folded[key] = add_f32_weight(g, w_name + ".gamma_folded", w.shape, data);
+        folded[key] = add_constant(g, w_name + ".gamma_folded", DType::kF32, w.shape, data);
       }
       g.node(u).operands[1] = folded[key];
     }
-    const std::string ones_name = gamma_name + ".ones";
-    ValueId ones = kNoValue;
-    if (const WeightRef* existing = g.find_weight(ones_name)) {
-      for (ValueId id : g.top()) if (g.node(id).kind == OpKind::kWeight && attr_string(g.node(id), "name") == ones_name) ones = id;
-      (void)existing;
-    }
-    if (ones == kNoValue) ones = add_f32_weight(g, ones_name, {static_cast<int64_t>(gamma.size())}, std::make_shared<std::vector<float>>(gamma.size(), 1.0f));
-    g.node(norm).operands[1] = ones;
+    g.node(norm).operands[1] = add_constant(g, gamma_name + ".ones", DType::kF32, {static_cast<int64_t>(gamma.size())},
+                                            std::make_shared<std::vector<float>>(gamma.size(), 1.0f));
   }
 }
 

@@ -7,6 +7,7 @@
 #include <memory>
 #include <set>
 
+#include "graph/constants.h"
 #include "graph/type_rules.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
@@ -49,15 +50,7 @@ ValueId stack_weights(Graph& g, const std::vector<ValueId>& parts, const std::st
     bytes->insert(bytes->end(), w.bytes.begin(), w.bytes.end());
     shape[0] += w.shape[0];
   }
-  g.add_weight(name, WeightRef{first.dtype, shape, std::span<const std::byte>(*bytes), nullptr});
-  g.keep_alive(bytes);
-  Node n;
-  n.kind = OpKind::kWeight;
-  n.type = {first.dtype, shape};
-  n.attrs["name"] = name;
-  const ValueId id = g.add_node(std::move(n));
-  g.top().insert(g.top().begin(), id);  // a leaf: valid anywhere before its users
-  return id;
+  return add_constant(g, name, first.dtype, shape, bytes);
 }
 
 ValueId new_node(Graph& g, OpKind kind, std::vector<ValueId> operands, Attributes attrs, std::string name) {

@@ -10,6 +10,7 @@
 #include <functional>
 #include <memory>
 
+#include "graph/constants.h"
 #include "graph/type_rules.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
@@ -21,23 +22,6 @@ std::vector<float> weight_as_f32(const WeightRef& w) {
   std::vector<float> v(w.bytes.size() / dtype_size(w.dtype));
   convert_to_f32(w.dtype, w.bytes.data(), v.data(), v.size());
   return v;
-}
-
-template <typename T>
-std::span<const std::byte> keep_bytes(Graph& g, std::shared_ptr<std::vector<T>> data) {
-  g.keep_alive(data);
-  return std::as_bytes(std::span<const T>(*data));
-}
-
-ValueId add_weight_node(Graph& g, const std::string& name, DType dtype, std::vector<int64_t> shape, std::span<const std::byte> bytes) {
-  g.add_weight(name, WeightRef{dtype, shape, bytes, nullptr});
-  Node n;
-  n.kind = OpKind::kWeight;
-  n.type = {dtype, std::move(shape)};
-  n.attrs["name"] = name;
-  const ValueId id = g.add_node(std::move(n));
-  g.top().insert(g.top().begin(), id);
-  return id;
 }
 
 // Returns the dequantize node standing in for weight node `w`.
@@ -60,8 +44,8 @@ ValueId quantize_one(Graph& g, ValueId w, const QuantizeOptions& o) {
         (*q)[static_cast<size_t>(r * cols + c)] = static_cast<int8_t>(std::clamp(std::lround(values[static_cast<size_t>(r * cols + c)] / sc), -127L, 127L));
       }
     }
-    payload = add_weight_node(g, name + ".q8", DType::kI8, ref.shape, keep_bytes(g, q));
-    scale = add_weight_node(g, name + ".scale", DType::kF32, {rows}, keep_bytes(g, s));
+    payload = add_constant(g, name + ".q8", DType::kI8, ref.shape, q);
+    scale = add_constant(g, name + ".scale", DType::kF32, {rows}, s);
     attrs = {{"format", std::string("int8")}};
   } else {
     const int64_t group = o.group;
@@ -81,8 +65,8 @@ ValueId quantize_one(Graph& g, ValueId w, const QuantizeOptions& o) {
         }
       }
     }
-    payload = add_weight_node(g, name + ".q4", DType::kU8, {rows, cols / 2}, keep_bytes(g, q));
-    scale = add_weight_node(g, name + ".scale", DType::kF32, {rows, cols / group}, keep_bytes(g, s));
+    payload = add_constant(g, name + ".q4", DType::kU8, {rows, cols / 2}, q);
+    scale = add_constant(g, name + ".scale", DType::kF32, {rows, cols / group}, s);
     attrs = {{"format", std::string("int4")}, {"group", group}};
   }
   Node d;

@@ -7,6 +7,7 @@
 #include <optional>
 #include <set>
 
+#include "graph/constants.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"
 
@@ -14,26 +15,6 @@ namespace loopvla {
 
 namespace {
 
-kernels::RopeParams rope_params(const Node& n, int64_t head_dim) {
-  kernels::RopeParams p;
-  p.theta = attr_float(n, "theta");
-  p.head_dim = head_dim;
-  const std::string& type = attr_string(n, "rope_type");
-  if (type == "linear") p.scaling = kernels::RopeParams::Scaling::kLinear;
-  else if (type == "llama3") p.scaling = kernels::RopeParams::Scaling::kLlama3;
-  else if (type != "default") throw InputError("graph: rope '" + n.name + "' has unknown rope_type '" + type + "'");
-  if (p.scaling != kernels::RopeParams::Scaling::kNone) p.factor = attr_float(n, "factor");
-  if (p.scaling == kernels::RopeParams::Scaling::kLlama3) {
-    p.low_freq_factor = attr_float(n, "low_freq_factor");
-    p.high_freq_factor = attr_float(n, "high_freq_factor");
-    p.original_max_positions = attr_float(n, "original_max_positions");
-  }
-  if (n.attrs.count("mrope_section")) {
-    p.mrope_section = attr_ints(n, "mrope_section");
-    p.mrope_interleaved = attr_int(n, "mrope_interleaved") != 0;
-  }
-  return p;
-}
 
 // The float weight a quantized payload and its scales encode (passes/quantize.cpp).
 std::vector<float> dequantize_weight(const Graph& g, const Node& n) {
@@ -303,7 +284,7 @@ class Execution {
     HostTensor& y = fresh(id);
     std::memcpy(y.f32.data(), floats(n.operands[0]), y.f32.size() * sizeof(float));
     const int64_t heads = y.shape[1], head_dim = y.shape[2];
-    const kernels::RopeParams p = rope_params(n, head_dim);
+    const kernels::RopeParams p = rope_params_of(n, head_dim);
     std::vector<float> cos_t(static_cast<size_t>(seq_ * head_dim / 2)), sin_t(cos_t.size());
     if (n.operands.size() == 4) {  // constant tables folded by fold_constants
       kernels::rope_tables_lookup(p, value(n.operands[1]).i64.data(), seq_, floats(n.operands[2]), floats(n.operands[3]),
