@@ -113,6 +113,7 @@ ojson loop_summary(const std::string& path, const std::string& config_text, int6
     out["recipe"] = loop.at("recipe");
     out["mask"] = loop.at("mask");
   }
+  if (config.contains("optimize")) out["optimize"] = config["optimize"];
   out["flops"] = {{"seq_len", options.seq_len},
                   {"source", f.other + static_cast<double>(source_layers) * per_layer},
                   {"loop_1_iteration", f.at_iterations(1)},
@@ -198,6 +199,15 @@ std::string render_inspect_text(const ojson& r) {
     std::snprintf(line, sizeof line, "  parameters     %s -> %s (%.1f%% %s)\n", human_count(l["source_parameters"]).c_str(),
                   human_count(l["parameters"]).c_str(), 100.0 * std::abs(reduction), reduction >= 0 ? "fewer" : "more: heads outweigh the dropped layers");
     out << line;
+    if (l.contains("optimize")) {
+      const ojson& o = l["optimize"];
+      out << "  optimized      passes " << o["passes"].dump();
+      if (o.contains("memory_plan")) {
+        out << ", arena " << o["memory_plan"]["arena_bytes"] << " bytes at " << o["memory_plan"]["seq_len"] << " tokens (naive "
+            << o["memory_plan"]["naive_bytes"] << ")";
+      }
+      out << "\n";
+    }
     out << "  FLOPs/step     at " << l["flops"]["seq_len"] << " tokens:";
     for (const auto& [key, value] : l["flops"].items()) {
       if (key == "seq_len") continue;

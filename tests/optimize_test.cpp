@@ -137,6 +137,13 @@ TEST(Optimize, QuantizedModelsStayWithinTheirMeasuredBudgets) {
   EXPECT_LT(worst4, worst8);
 }
 
+TEST(Optimize, InspectReportsThePassesAndTheArena) {
+  const auto r = test::run_cli("inspect " + models().int8);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("optimized      passes [\"fuse_qkv\",\"fuse_gate_up\",\"fold_norm_gamma\",\"fold_constants\",\"cse\",\"dce\",\"quantize:int8\"]"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("bytes at 256 tokens (naive"), std::string::npos) << r.output;
+}
+
 TEST(Optimize, BadFlagsAreErrors) {
   const std::string base = "optimize " + models().plain + " -o " + models().dir.file("x.safetensors");
   EXPECT_EQ(test::run_cli(base + " --quantize int4:g48").exit_code, 2);
