@@ -5,3 +5,10 @@ target_link_libraries(bench_interpreter PRIVATE loopvla_importer loopvla_interpr
 
 add_executable(bench_optimize bench_optimize.cpp)
 target_link_libraries(bench_optimize PRIVATE loopvla_importer loopvla_interpreter benchmark::benchmark)
+
+# Eigen is only the baseline here: the runtime's own GEMM does not use it.
+add_executable(bench_gemm bench_gemm.cpp)
+target_link_libraries(bench_gemm PRIVATE loopvla_runtime Eigen3::Eigen)
+if(LOOPVLA_NATIVE_KERNELS AND LOOPVLA_HAS_MARCH_NATIVE)
+  target_compile_options(bench_gemm PRIVATE -march=native -Wno-maybe-uninitialized)
+endif()

@@ -1,6 +1,8 @@
 // Compute kernels on float32 row-major buffers. Each kernel with a fast path also has a scalar
 // reference (double accumulation), always built, used as the oracle in tests and by
-// `--kernels reference`. Kernels know nothing of the IR.
+// `--kernels reference`. Kernels know nothing of the IR. The fast paths never allocate: a kernel
+// that needs working memory takes a `scratch` buffer whose size the matching *_scratch_floats
+// function gives, so generated runtimes can size it once at open.
 #pragma once
 
 #include <cstdint>
@@ -10,8 +12,24 @@ namespace loopvla::kernels {
 
 enum class Mode : uint8_t { kReference, kFast };
 
-// y[rows, out] = x[rows, in] * w[out, in]^T (+ bias[out] when not null).
-void linear(Mode mode, const float* x, int64_t rows, int64_t in, const float* w, int64_t out, const float* bias, float* y);
+// A linear layer's weights w[out, in] in both layouts: `plain` (row-major, read by the reference)
+// and `packed` (pack_linear_weights, read by the fast path). Either may be null when its mode is
+// never used.
+struct LinearWeights {
+  const float* plain = nullptr;
+  const float* packed = nullptr;
+};
+
+// The fast path's layout: panels of kLinearPanel outputs (the last padded with zeros), each
+// stored k-major: packed[(panel * in + k) * kLinearPanel + c] = w[panel * kLinearPanel + c, k].
+inline constexpr int64_t kLinearPanel = 32;
+inline int64_t packed_linear_floats(int64_t out, int64_t in) { return (out + kLinearPanel - 1) / kLinearPanel * kLinearPanel * in; }
+void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed);
+
+// y[rows, out] = x[rows, in] * w[out, in]^T (+ bias[out] when not null). Fast: each element is
+// the sequential dot product over k (fused multiply-add where the ISA has it) plus bias, so a row
+// gives the same bits whichever other rows it is computed with.
+void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y);
 
 // y = x / sqrt(mean(x^2) + eps) * gamma, per row of `dim` elements.
 void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, double eps, float* y);
@@ -37,8 +55,11 @@ struct RopeParams {
   bool mrope_interleaved = false;
 };
 
-// Inverse frequencies of the rotary pairs, scaling applied: head_dim/2 values.
-std::vector<double> rope_inverse_frequencies(const RopeParams& p);
+// Rotary pairs a head may have (head_dim <= 1024): the kernels keep per-pair values on the stack.
+inline constexpr int64_t kMaxRopePairs = 512;
+
+// Inverse frequencies of the rotary pairs, scaling applied: head_dim/2 values into `inv`.
+void rope_inverse_frequencies(const RopeParams& p, double* inv);
 
 // cos/sin tables [seq, head_dim/2] for positions [seq] (1-D) or [3, seq] (t, h, w rows; M-RoPE
 // picks each pair's axis by mrope_section, interleaved or in chunks). Angles in double.
@@ -56,6 +77,13 @@ void loop_index_encoding(int64_t iteration, int64_t dim, double base, float* out
 
 // Rotate-half RoPE in place on x[seq, heads, head_dim] with tables from rope_tables.
 void rope_apply(float* x, int64_t seq, int64_t heads, int64_t head_dim, const float* cos_t, const float* sin_t);
+
+// The rope op: y = x rotated by the angles of `positions` ([seq] or [3, seq]). With tables
+// (cos_table/sin_table [table_rows, head_dim/2], from fold_constants) angles are looked up, else
+// computed. `scratch`: rope_scratch_floats(seq, head_dim).
+inline int64_t rope_scratch_floats(int64_t seq, int64_t head_dim) { return seq * head_dim; }
+void rope(const RopeParams& p, const float* x, const int64_t* positions, int64_t seq, int64_t heads, const float* cos_table,
+          const float* sin_table, int64_t table_rows, float* scratch, float* y);
 
 enum class MaskKind : uint8_t { kNone, kCausal, kStructured };
 
@@ -85,13 +113,51 @@ inline bool mask_allows(const AttentionMask& m, int64_t i, int64_t j) {
 
 // out[q_len, q_heads, v_dim] = softmax(q k^T * scale + mask) v per head; query head h reads kv
 // head h / (q_heads / kv_heads) (grouped-query attention). Causal and structured masks need
-// q_len == kv_len; `none` allows cross-attention between different lengths.
+// q_len == kv_len; `none` allows cross-attention between different lengths. `scratch`:
+// attention_scratch_floats(kv_len) (one row of scores).
+inline int64_t attention_scratch_floats(int64_t kv_len) { return kv_len; }
 void attention(Mode mode, const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
-               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out);
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch);
+
+// y[rows, f] = silu(gate) * up where [gate | up] = x w^T (+ bias), w [2f, in]: the fused MLP
+// projection, computed in blocks of rows through `scratch` (gate_up_swiglu_scratch_floats(f)).
+inline constexpr int64_t kSwigluRowBlock = 16;
+inline int64_t gate_up_swiglu_scratch_floats(int64_t f) { return kSwigluRowBlock * 2 * f; }
+void gate_up_swiglu(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t f, const float* bias, float* scratch,
+                    float* y);
 
 // y = (x - mean) / sqrt(var + eps) * gamma + beta, per row of `dim` elements.
 void layer_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, const float* beta, double eps, float* y);
 void relu(const float* x, float* y, int64_t n);
 void sigmoid(const float* x, float* y, int64_t n);
+
+// --- Row and index kernels (kernels_rows.cpp): the data movement of the IR's placement ops.
+
+// y[a_count] = a + b, b[b_count] repeated over a (b_count divides a_count).
+void add_repeated(const float* a, int64_t a_count, const float* b, int64_t b_count, float* y);
+// y[dim] = mean over rows of x[rows, dim], accumulated in double.
+void mean_rows(const float* x, int64_t rows, int64_t dim, float* y);
+// y[count, width] = src rows picked by `rows`.
+void gather_rows(const float* src, int64_t width, const int64_t* rows, int64_t count, float* y);
+// y = base[seq, width] with rows `rows[i]` replaced by values[i]. Returns false (y partly
+// written) when a row is outside 0..seq-1.
+bool scatter_rows(const float* base, int64_t seq, int64_t width, const float* values, const int64_t* rows, int64_t count, float* y);
+// y[rows, count] = columns start..start+count-1 of src[rows, width].
+void slice_cols(const float* src, int64_t rows, int64_t width, int64_t start, int64_t count, float* y);
+// The positions i with ids[i] in wanted, in order; writes at most `capacity` and returns how
+// many there are.
+int64_t token_positions(const int64_t* ids, int64_t seq, const int64_t* wanted, int64_t wanted_count, int64_t* out, int64_t capacity);
+// Token roles for the structured mask (kContextToken, kActionToken, kSufficiencyToken).
+void token_types(const int64_t* ids, int64_t seq, const int64_t* action_ids, int64_t action_count, const int64_t* sufficiency_ids,
+                 int64_t sufficiency_count, int64_t* out);
+// Whether every id lies in 0..vocab-1; else the index of the first that does not in *bad.
+bool ids_in_range(const int64_t* ids, int64_t count, int64_t vocab, int64_t* bad);
+
+// --- Weight decoding (passes/quantize.cpp documents the encodings).
+
+// w[rows, cols] = int8 payload * scale[row].
+void dequantize_int8(const uint8_t* payload, const float* scale, int64_t rows, int64_t cols, float* w);
+// w[rows, cols] = signed nibble (low nibble first) * scale[row, col / group].
+void dequantize_int4(const uint8_t* payload, const float* scale, int64_t rows, int64_t cols, int64_t group, float* w);
 
 }  // namespace loopvla::kernels

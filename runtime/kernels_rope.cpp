@@ -1,13 +1,14 @@
 #include <cmath>
+#include <cstring>
 #include <numbers>
+#include <stdexcept>
 
 #include "runtime/kernels.h"
 
 namespace loopvla::kernels {
 
-std::vector<double> rope_inverse_frequencies(const RopeParams& p) {
+void rope_inverse_frequencies(const RopeParams& p, double* inv) {
   const int64_t pairs = p.head_dim / 2;
-  std::vector<double> inv(static_cast<size_t>(pairs));
   for (int64_t j = 0; j < pairs; ++j) {
     double f = 1.0 / std::pow(p.theta, static_cast<double>(2 * j) / static_cast<double>(p.head_dim));
     if (p.scaling == RopeParams::Scaling::kLinear) {
@@ -24,9 +25,8 @@ std::vector<double> rope_inverse_frequencies(const RopeParams& p) {
         f = (1 - smooth) * f / p.factor + smooth * f;
       }
     }
-    inv[static_cast<size_t>(j)] = f;
+    inv[j] = f;
   }
-  return inv;
 }
 
 namespace {
@@ -46,15 +46,24 @@ int axis_of_pair(const RopeParams& p, int64_t j) {
   return 2;
 }
 
+// The inverse frequencies on the stack: the rope kernels run inside allocation-free steps.
+struct InverseFrequencies {
+  explicit InverseFrequencies(const RopeParams& p) {
+    if (p.head_dim / 2 > kMaxRopePairs) throw std::logic_error("rope: head_dim above 2 * kMaxRopePairs");
+    rope_inverse_frequencies(p, values);
+  }
+  double values[kMaxRopePairs];
+};
+
 }  // namespace
 
 void rope_tables(const RopeParams& p, const int64_t* positions, int64_t seq, float* cos_out, float* sin_out) {
-  const std::vector<double> inv = rope_inverse_frequencies(p);
+  const InverseFrequencies inv(p);
   const int64_t pairs = p.head_dim / 2;
   for (int64_t t = 0; t < seq; ++t) {
     for (int64_t j = 0; j < pairs; ++j) {
       const int64_t pos = positions[axis_of_pair(p, j) * seq + t];
-      const double angle = static_cast<double>(pos) * inv[static_cast<size_t>(j)];
+      const double angle = static_cast<double>(pos) * inv.values[j];
       cos_out[t * pairs + j] = static_cast<float>(std::cos(angle));
       sin_out[t * pairs + j] = static_cast<float>(std::sin(angle));
     }
@@ -63,7 +72,7 @@ void rope_tables(const RopeParams& p, const int64_t* positions, int64_t seq, flo
 
 void rope_tables_lookup(const RopeParams& p, const int64_t* positions, int64_t seq, const float* cos_table, const float* sin_table,
                         int64_t table_rows, float* cos_out, float* sin_out) {
-  const std::vector<double> inv = rope_inverse_frequencies(p);
+  const InverseFrequencies inv(p);
   const int64_t pairs = p.head_dim / 2;
   for (int64_t t = 0; t < seq; ++t) {
     for (int64_t j = 0; j < pairs; ++j) {
@@ -72,12 +81,26 @@ void rope_tables_lookup(const RopeParams& p, const int64_t* positions, int64_t s
         cos_out[t * pairs + j] = cos_table[pos * pairs + j];
         sin_out[t * pairs + j] = sin_table[pos * pairs + j];
       } else {
-        const double angle = static_cast<double>(pos) * inv[static_cast<size_t>(j)];
+        const double angle = static_cast<double>(pos) * inv.values[j];
         cos_out[t * pairs + j] = static_cast<float>(std::cos(angle));
         sin_out[t * pairs + j] = static_cast<float>(std::sin(angle));
       }
     }
   }
+}
+
+void rope(const RopeParams& p, const float* x, const int64_t* positions, int64_t seq, int64_t heads, const float* cos_table,
+          const float* sin_table, int64_t table_rows, float* scratch, float* y) {
+  const int64_t pairs = p.head_dim / 2;
+  float* cos_t = scratch;
+  float* sin_t = scratch + seq * pairs;
+  if (cos_table != nullptr) {
+    rope_tables_lookup(p, positions, seq, cos_table, sin_table, table_rows, cos_t, sin_t);
+  } else {
+    rope_tables(p, positions, seq, cos_t, sin_t);
+  }
+  std::memcpy(y, x, static_cast<size_t>(seq * heads * p.head_dim) * sizeof(float));
+  rope_apply(y, seq, heads, p.head_dim, cos_t, sin_t);
 }
 
 void loop_index_encoding(int64_t iteration, int64_t dim, double base, float* out) {

@@ -19,6 +19,15 @@ std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f) {
   return v;
 }
 
+// Weights in both layouts linear reads.
+struct Weights {
+  std::vector<float> plain, packed;
+  Weights(std::vector<float> w, int64_t out, int64_t in) : plain(std::move(w)), packed(static_cast<size_t>(kernels::packed_linear_floats(out, in))) {
+    kernels::pack_linear_weights(plain.data(), out, in, packed.data());
+  }
+  kernels::LinearWeights view() const { return {plain.data(), packed.data()}; }
+};
+
 double max_relative_to_scale(const std::vector<float>& a, const std::vector<float>& b) {
   double scale = 1e-30, worst = 0;
   for (size_t i = 0; i < a.size(); ++i) {
@@ -33,15 +42,75 @@ TEST(Kernels, LinearFastMatchesReferenceOnOddSizes) {
     for (int64_t in : {1, 3, 17, 255}) {
       for (int64_t out : {1, 5, 33}) {
         const auto x = random_values(static_cast<size_t>(rows * in), 1);
-        const auto w = random_values(static_cast<size_t>(out * in), 2);
+        const Weights w(random_values(static_cast<size_t>(out * in), 2), out, in);
         const auto bias = random_values(static_cast<size_t>(out), 3);
         std::vector<float> fast(static_cast<size_t>(rows * out)), ref(fast.size());
-        kernels::linear(kernels::Mode::kFast, x.data(), rows, in, w.data(), out, bias.data(), fast.data());
-        kernels::linear(kernels::Mode::kReference, x.data(), rows, in, w.data(), out, bias.data(), ref.data());
+        kernels::linear(kernels::Mode::kFast, x.data(), rows, in, w.view(), out, bias.data(), fast.data());
+        kernels::linear(kernels::Mode::kReference, x.data(), rows, in, w.view(), out, bias.data(), ref.data());
         EXPECT_LE(max_relative_to_scale(fast, ref), 2e-6) << rows << "x" << in << "x" << out;
       }
     }
   }
+}
+
+// Generated runtimes and the fused MLP call linear on row blocks; each output element must not
+// depend on which tile computed it.
+TEST(Kernels, LinearRowsAreIndependentOfBlocking) {
+  const int64_t rows = 23, in = 77, out = 37;
+  const auto x = random_values(static_cast<size_t>(rows * in), 7);
+  const Weights w(random_values(static_cast<size_t>(out * in), 8), out, in);
+  std::vector<float> all(static_cast<size_t>(rows * out)), one(static_cast<size_t>(out));
+  kernels::linear(kernels::Mode::kFast, x.data(), rows, in, w.view(), out, nullptr, all.data());
+  for (int64_t r = 0; r < rows; ++r) {
+    kernels::linear(kernels::Mode::kFast, x.data() + r * in, 1, in, w.view(), out, nullptr, one.data());
+    for (int64_t o = 0; o < out; ++o) ASSERT_EQ(one[static_cast<size_t>(o)], all[static_cast<size_t>(r * out + o)]) << r << "," << o;
+  }
+}
+
+TEST(Kernels, GateUpSwigluEqualsLinearThenSiluTimesUp) {
+  const int64_t rows = 37, in = 19, f = 11;  // rows span three kSwigluRowBlock blocks
+  const auto x = random_values(static_cast<size_t>(rows * in), 9);
+  const Weights w(random_values(static_cast<size_t>(2 * f * in), 10), 2 * f, in);
+  std::vector<float> both(static_cast<size_t>(rows * 2 * f)), fused(static_cast<size_t>(rows * f));
+  std::vector<float> scratch(static_cast<size_t>(kernels::gate_up_swiglu_scratch_floats(f)));
+  kernels::gate_up_swiglu(kernels::Mode::kFast, x.data(), rows, in, w.view(), f, nullptr, scratch.data(), fused.data());
+  kernels::linear(kernels::Mode::kFast, x.data(), rows, in, w.view(), 2 * f, nullptr, both.data());
+  for (int64_t r = 0; r < rows; ++r) {
+    for (int64_t c = 0; c < f; ++c) {
+      float gate = both[static_cast<size_t>(r * 2 * f + c)];
+      kernels::silu(&gate, &gate, 1);
+      ASSERT_EQ(fused[static_cast<size_t>(r * f + c)], gate * both[static_cast<size_t>(r * 2 * f + f + c)]);
+    }
+  }
+}
+
+TEST(Kernels, RowKernelsMoveTheRowsAsked) {
+  const std::vector<int64_t> ids = {5, 9, 7, 9, 3, 7};
+  const int64_t wanted[] = {9, 7};
+  int64_t rows[4] = {};
+  EXPECT_EQ(kernels::token_positions(ids.data(), 6, wanted, 2, rows, 4), 4);
+  EXPECT_EQ(std::vector<int64_t>(rows, rows + 4), (std::vector<int64_t>{1, 2, 3, 5}));
+  EXPECT_EQ(kernels::token_positions(ids.data(), 6, wanted, 2, rows, 2), 4);  // counts past capacity
+  int64_t types[6];
+  const int64_t action[] = {9}, sufficiency[] = {3};
+  kernels::token_types(ids.data(), 6, action, 1, sufficiency, 1, types);
+  EXPECT_EQ(std::vector<int64_t>(types, types + 6), (std::vector<int64_t>{0, 1, 0, 1, 2, 0}));
+  const std::vector<float> base = {0, 1, 2, 3, 4, 5}, values = {10, 11};  // [3, 2]
+  std::vector<float> y(6);
+  const int64_t at[] = {2};
+  EXPECT_TRUE(kernels::scatter_rows(base.data(), 3, 2, values.data(), at, 1, y.data()));
+  EXPECT_EQ(y, (std::vector<float>{0, 1, 2, 3, 10, 11}));
+  const int64_t outside[] = {3};
+  EXPECT_FALSE(kernels::scatter_rows(base.data(), 3, 2, values.data(), outside, 1, y.data()));
+  std::vector<float> cols(3);
+  kernels::slice_cols(base.data(), 3, 2, 1, 1, cols.data());
+  EXPECT_EQ(cols, (std::vector<float>{1, 3, 5}));
+  std::vector<float> mean(2);
+  kernels::mean_rows(base.data(), 3, 2, mean.data());
+  EXPECT_EQ(mean, (std::vector<float>{2, 3}));
+  int64_t bad = -1;
+  EXPECT_FALSE(kernels::ids_in_range(ids.data(), 6, 8, &bad));
+  EXPECT_EQ(bad, 1);
 }
 
 TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
@@ -64,9 +133,10 @@ TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
       const auto k = random_values(static_cast<size_t>(s.kv_len * s.kv_heads * s.dim), 5, 2.0f);
       const auto v = random_values(static_cast<size_t>(s.kv_len * s.kv_heads * s.dim), 6);
       std::vector<float> fast(static_cast<size_t>(s.q_len * s.q_heads * s.dim)), ref(fast.size());
+      std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(s.kv_len)));
       const float scale = 1.0f / std::sqrt(static_cast<float>(s.dim));
-      kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, fast.data());
-      kernels::attention(kernels::Mode::kReference, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, ref.data());
+      kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, fast.data(), scratch.data());
+      kernels::attention(kernels::Mode::kReference, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, ref.data(), nullptr);
       EXPECT_LE(max_relative_to_scale(fast, ref), 2e-6) << s.q_len << " tokens, mask " << static_cast<int>(mask.kind);
     }
   }
@@ -74,8 +144,8 @@ TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
 
 TEST(Kernels, CausalAttentionFirstTokenSeesOnlyItself) {
   const std::vector<float> q = {1, 0, 5, 5}, k = {1, 0, 3, 3}, v = {7, 8, -1, -2};
-  std::vector<float> out(4);
-  kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 2, 2, 1, 1, 2, 2, 1.0f, {kernels::MaskKind::kCausal, nullptr, false}, out.data());
+  std::vector<float> out(4), scratch(2);
+  kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 2, 2, 1, 1, 2, 2, 1.0f, {kernels::MaskKind::kCausal, nullptr, false}, out.data(), scratch.data());
   EXPECT_FLOAT_EQ(out[0], 7.0f);
   EXPECT_FLOAT_EQ(out[1], 8.0f);
 }
@@ -133,7 +203,8 @@ TEST(Kernels, InterleavedMropeAssignsPairsRoundRobin) {
   const int64_t positions[] = {5, 7, 11};  // one token: t=5, h=7, w=11
   std::vector<float> cos_t(6), sin_t(6);
   kernels::rope_tables(p, positions, 1, cos_t.data(), sin_t.data());
-  const auto inv = kernels::rope_inverse_frequencies(p);
+  double inv[6];
+  kernels::rope_inverse_frequencies(p, inv);
   const int64_t axis_pos[] = {5, 7, 11, 5, 7, 11};
   for (size_t j = 0; j < 6; ++j) EXPECT_FLOAT_EQ(sin_t[j], static_cast<float>(std::sin(static_cast<double>(axis_pos[j]) * inv[j]))) << j;
 }

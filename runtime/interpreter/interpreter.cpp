@@ -26,16 +26,9 @@ std::vector<float> dequantize_weight(const Graph& g, const Node& n) {
   const auto* bytes = reinterpret_cast<const uint8_t*>(payload->bytes.data());
   std::vector<float> out(static_cast<size_t>(rows * cols));
   if (attr_string(n, "format") == "int8") {
-    for (int64_t i = 0; i < rows * cols; ++i) out[static_cast<size_t>(i)] = static_cast<float>(static_cast<int8_t>(bytes[i])) * scale[static_cast<size_t>(i / cols)];
-    return out;
-  }
-  const int64_t group = attr_int(n, "group");
-  for (int64_t r = 0; r < rows; ++r) {
-    for (int64_t c = 0; c < cols; ++c) {
-      const uint8_t byte = bytes[(r * cols + c) / 2];
-      const int nibble = (c % 2 == 0) ? (byte & 0xf) : (byte >> 4);
-      out[static_cast<size_t>(r * cols + c)] = static_cast<float>(nibble >= 8 ? nibble - 16 : nibble) * scale[static_cast<size_t>(r * (cols / group) + c / group)];
-    }
+    kernels::dequantize_int8(bytes, scale.data(), rows, cols, out.data());
+  } else {
+    kernels::dequantize_int4(bytes, scale.data(), rows, cols, attr_int(n, "group"), out.data());
   }
   return out;
 }
@@ -60,6 +53,30 @@ Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
       w.data = w.converted.data();
     }
     weights_.emplace(name, std::move(w));
+  }
+  pack_linear_weights(graph.top());
+}
+
+const float* Interpreter::constant_floats(ValueId id) const {
+  const Node& n = graph_.node(id);
+  if (n.kind == OpKind::kWeight) return weights_.at(attr_string(n, "name")).data;
+  if (n.kind == OpKind::kDequantize) return folded_.at(id).data();
+  return nullptr;
+}
+
+// Every constant that a linear or fused projection multiplies by, in the fast path's layout.
+void Interpreter::pack_linear_weights(const std::vector<ValueId>& block) {
+  for (ValueId id : block) {
+    const Node& n = graph_.node(id);
+    if (n.region) pack_linear_weights(n.region->nodes);
+    if (n.kind != OpKind::kLinear && n.kind != OpKind::kGateUpSwiglu) continue;
+    const ValueId w = n.operands[1];
+    const float* plain = constant_floats(w);
+    if (plain == nullptr || packed_.count(w)) continue;
+    const auto& dims = graph_.node(w).type.dims;
+    std::vector<float>& packed = packed_[w];
+    packed.resize(static_cast<size_t>(kernels::packed_linear_floats(dims[0], dims[1])));
+    kernels::pack_linear_weights(plain, dims[0], dims[1], packed.data());
   }
 }
 
@@ -113,10 +130,19 @@ class Execution {
   const HostTensor& value(ValueId id) const { return values_[static_cast<size_t>(id)]; }
 
   const float* floats(ValueId id) const {
-    const Node& n = g_.node(id);
-    if (n.kind == OpKind::kWeight) return in_.weights_.at(attr_string(n, "name")).data;
-    if (n.kind == OpKind::kDequantize) return in_.folded_.at(id).data();
+    if (const float* constant = in_.constant_floats(id)) return constant;
     return value(id).f32.data();
+  }
+
+  // Both layouts of a linear's weight operand: constants were packed at load; anything else is
+  // packed here, once per run.
+  kernels::LinearWeights linear_weights(ValueId id) {
+    if (const auto it = in_.packed_.find(id); it != in_.packed_.end()) return {floats(id), it->second.data()};
+    const std::vector<int64_t> dims = concrete(g_.node(id).type);
+    std::vector<float>& packed = packed_here_[id];
+    packed.resize(static_cast<size_t>(kernels::packed_linear_floats(dims[0], dims[1])));
+    kernels::pack_linear_weights(floats(id), dims[0], dims[1], packed.data());
+    return {floats(id), packed.data()};
   }
 
   HostTensor& fresh(ValueId id) {
@@ -180,7 +206,7 @@ class Execution {
         HostTensor& y = fresh(id);
         const int64_t in = g_.node(n.operands[1]).type.dims[1];
         const int64_t out = y.shape.back();
-        kernels::linear(options_.mode, floats(n.operands[0]), y.element_count() / out, in, floats(n.operands[1]), out,
+        kernels::linear(options_.mode, floats(n.operands[0]), y.element_count() / out, in, linear_weights(n.operands[1]), out,
                         n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, y.f32.data());
         return;
       }
@@ -211,14 +237,7 @@ class Execution {
       case OpKind::kScatterRows: return run_scatter_rows(id);
       case OpKind::kMeanRows: {
         HostTensor& y = fresh(id);
-        const Type& x = g_.node(n.operands[0]).type;
-        const float* src = floats(n.operands[0]);
-        const int64_t rows = concrete(x)[0], dim = y.shape[0];
-        for (int64_t c = 0; c < dim; ++c) {
-          double sum = 0;
-          for (int64_t r = 0; r < rows; ++r) sum += src[r * dim + c];
-          y.f32[static_cast<size_t>(c)] = static_cast<float>(sum / static_cast<double>(rows));
-        }
+        kernels::mean_rows(floats(n.operands[0]), concrete(g_.node(n.operands[0]).type)[0], y.shape[0], y.f32.data());
         return;
       }
       case OpKind::kSliceRows: {
@@ -229,9 +248,8 @@ class Execution {
       }
       case OpKind::kSliceCols: {
         HostTensor& y = fresh(id);
-        const int64_t width = g_.node(n.operands[0]).type.dims.back(), count = y.shape.back(), start = attr_int(n, "start");
-        const float* src = floats(n.operands[0]);
-        for (int64_t r = 0; r < y.element_count() / count; ++r) std::memcpy(y.f32.data() + r * count, src + r * width + start, count * sizeof(float));
+        const int64_t width = g_.node(n.operands[0]).type.dims.back(), count = y.shape.back();
+        kernels::slice_cols(floats(n.operands[0]), y.element_count() / count, width, attr_int(n, "start"), count, y.f32.data());
         return;
       }
       case OpKind::kGateUpSwiglu: return run_gate_up_swiglu(id);
@@ -270,10 +288,8 @@ class Execution {
     const Node& n = g_.node(id);
     const HostTensor& ids = value(n.operands[1]);
     const int64_t vocab = g_.node(n.operands[0]).type.dims[0];
-    for (size_t i = 0; i < ids.i64.size(); ++i) {
-      if (ids.i64[i] < 0 || ids.i64[i] >= vocab) {
-        throw InputError("token id " + std::to_string(ids.i64[i]) + " at position " + std::to_string(i) + " is outside the vocabulary of " + std::to_string(vocab));
-      }
+    if (int64_t bad = 0; !kernels::ids_in_range(ids.i64.data(), static_cast<int64_t>(ids.i64.size()), vocab, &bad)) {
+      throw InputError("token id " + std::to_string(ids.i64[static_cast<size_t>(bad)]) + " at position " + std::to_string(bad) + " is outside the vocabulary of " + std::to_string(vocab));
     }
     HostTensor& y = fresh(id);
     kernels::embed(floats(n.operands[0]), y.shape.back(), ids.i64.data(), static_cast<int64_t>(ids.i64.size()), y.f32.data());
@@ -282,17 +298,12 @@ class Execution {
   void run_rope(ValueId id) {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
-    std::memcpy(y.f32.data(), floats(n.operands[0]), y.f32.size() * sizeof(float));
     const int64_t heads = y.shape[1], head_dim = y.shape[2];
     const kernels::RopeParams p = rope_params_of(n, head_dim);
-    std::vector<float> cos_t(static_cast<size_t>(seq_ * head_dim / 2)), sin_t(cos_t.size());
-    if (n.operands.size() == 4) {  // constant tables folded by fold_constants
-      kernels::rope_tables_lookup(p, value(n.operands[1]).i64.data(), seq_, floats(n.operands[2]), floats(n.operands[3]),
-                                  g_.node(n.operands[2]).type.dims[0], cos_t.data(), sin_t.data());
-    } else {
-      kernels::rope_tables(p, value(n.operands[1]).i64.data(), seq_, cos_t.data(), sin_t.data());
-    }
-    kernels::rope_apply(y.f32.data(), seq_, heads, head_dim, cos_t.data(), sin_t.data());
+    std::vector<float> scratch(static_cast<size_t>(kernels::rope_scratch_floats(seq_, head_dim)));
+    const bool tables = n.operands.size() == 4;  // constant tables folded by fold_constants
+    kernels::rope(p, floats(n.operands[0]), value(n.operands[1]).i64.data(), seq_, heads, tables ? floats(n.operands[2]) : nullptr,
+                  tables ? floats(n.operands[3]) : nullptr, tables ? g_.node(n.operands[2]).type.dims[0] : 0, scratch.data(), y.f32.data());
   }
 
   void run_attention(ValueId id) {
@@ -307,8 +318,9 @@ class Execution {
       mask.token_types = value(n.operands[3]).i64.data();
       mask.action_bidirectional = attr_int(n, "action_bidirectional") != 0;
     }
+    std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(k[0])));
     kernels::attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), q[0], k[0], q[1], k[1], q[2],
-                       y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data());
+                       y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data(), scratch.data());
   }
 
   // a + b, where b is either the same shape or a trailing-dims tensor repeated over a's rows.
@@ -316,11 +328,9 @@ class Execution {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
     const Type& b = g_.node(n.operands[1]).type;
-    const float* pa = floats(n.operands[0]);
-    const float* pb = floats(n.operands[1]);
     int64_t b_count = 1;
     for (int64_t d : concrete(b)) b_count *= d;
-    for (int64_t start = 0; start < y.element_count(); start += b_count) kernels::add(pa + start, pb, y.f32.data() + start, b_count);
+    kernels::add_repeated(floats(n.operands[0]), y.element_count(), floats(n.operands[1]), b_count, y.f32.data());
   }
 
   void run_token_positions(ValueId id) {
@@ -328,14 +338,12 @@ class Execution {
     const auto& wanted = attr_ints(n, "token_ids");
     const int64_t count = attr_int(n, "count");
     const auto& ids = value(n.operands[0]).i64;
-    std::vector<int64_t> rows;
-    for (size_t i = 0; i < ids.size(); ++i) {
-      if (std::find(wanted.begin(), wanted.end(), ids[i]) != wanted.end()) rows.push_back(static_cast<int64_t>(i));
-    }
-    if (static_cast<int64_t>(rows.size()) != count) {
+    std::vector<int64_t> rows(static_cast<size_t>(count));
+    const int64_t found = kernels::token_positions(ids.data(), static_cast<int64_t>(ids.size()), wanted.data(), static_cast<int64_t>(wanted.size()), rows.data(), count);
+    if (found != count) {
       std::string list;
       for (int64_t t : wanted) list += (list.empty() ? "" : ",") + std::to_string(t);
-      throw InputError("input_ids hold " + std::to_string(rows.size()) + " tokens with id " + list + " (" + n.name + ") but the model needs exactly " + std::to_string(count));
+      throw InputError("input_ids hold " + std::to_string(found) + " tokens with id " + list + " (" + n.name + ") but the model needs exactly " + std::to_string(count));
     }
     values_[static_cast<size_t>(id)] = HostTensor::ints({count}, std::move(rows));
   }
@@ -345,33 +353,25 @@ class Execution {
     const auto& action = attr_ints(n, "action_ids");
     const auto& sufficiency = attr_ints(n, "sufficiency_ids");
     const auto& ids = value(n.operands[0]).i64;
-    std::vector<int64_t> types(ids.size(), kernels::kContextToken);
-    for (size_t i = 0; i < ids.size(); ++i) {
-      if (std::find(action.begin(), action.end(), ids[i]) != action.end()) types[i] = kernels::kActionToken;
-      if (std::find(sufficiency.begin(), sufficiency.end(), ids[i]) != sufficiency.end()) types[i] = kernels::kSufficiencyToken;
-    }
+    std::vector<int64_t> types(ids.size());
+    kernels::token_types(ids.data(), static_cast<int64_t>(ids.size()), action.data(), static_cast<int64_t>(action.size()), sufficiency.data(),
+                         static_cast<int64_t>(sufficiency.size()), types.data());
     values_[static_cast<size_t>(id)] = HostTensor::ints({static_cast<int64_t>(ids.size())}, std::move(types));
   }
 
   void run_gather_rows(ValueId id) {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
-    const int64_t width = y.shape[1];
-    const float* src = floats(n.operands[0]);
     const auto& rows = value(n.operands[1]).i64;
-    for (size_t r = 0; r < rows.size(); ++r) std::memcpy(y.f32.data() + r * width, src + rows[r] * width, width * sizeof(float));
+    kernels::gather_rows(floats(n.operands[0]), y.shape[1], rows.data(), static_cast<int64_t>(rows.size()), y.f32.data());
   }
 
   void run_scatter_rows(ValueId id) {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
-    const int64_t width = y.shape[1];
-    std::memcpy(y.f32.data(), floats(n.operands[0]), y.f32.size() * sizeof(float));
-    const float* values = floats(n.operands[1]);
     const auto& rows = value(n.operands[2]).i64;
-    for (size_t r = 0; r < rows.size(); ++r) {
-      if (rows[r] < 0 || rows[r] >= y.shape[0]) throw InputError(n.name + ": row " + std::to_string(rows[r]) + " is outside the sequence");
-      std::memcpy(y.f32.data() + rows[r] * width, values + r * width, width * sizeof(float));
+    if (!kernels::scatter_rows(floats(n.operands[0]), y.shape[0], y.shape[1], floats(n.operands[1]), rows.data(), static_cast<int64_t>(rows.size()), y.f32.data())) {
+      throw InputError(n.name + ": a row is outside the sequence");
     }
   }
 
@@ -380,14 +380,9 @@ class Execution {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
     const int64_t f = y.shape.back(), in = g_.node(n.operands[1]).type.dims[1], rows = y.element_count() / f;
-    std::vector<float> both(static_cast<size_t>(rows * 2 * f));
-    kernels::linear(options_.mode, floats(n.operands[0]), rows, in, floats(n.operands[1]), 2 * f,
-                    n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, both.data());
-    for (int64_t r = 0; r < rows; ++r) {
-      float* gate = both.data() + r * 2 * f;
-      kernels::silu(gate, gate, f);
-      kernels::mul(gate, gate + f, y.f32.data() + r * f, f);
-    }
+    std::vector<float> scratch(static_cast<size_t>(kernels::gate_up_swiglu_scratch_floats(f)));
+    kernels::gate_up_swiglu(options_.mode, floats(n.operands[0]), rows, in, linear_weights(n.operands[1]), f, n.operands.size() == 3 ? floats(n.operands[2]) : nullptr,
+                            scratch.data(), y.f32.data());
   }
 
   void run_loop_index_encoding(ValueId id) {
@@ -471,6 +466,7 @@ class Execution {
   std::map<ValueId, std::vector<HostTensor>> loop_results_;
   std::map<ValueId, std::map<std::string, HostTensor>> halting_results_;
   std::map<std::string, HostTensor> marks_;
+  std::map<ValueId, std::vector<float>> packed_here_;
   int64_t seq_ = 0;
 
  public:

@@ -42,6 +42,10 @@ class Interpreter {
   const Graph& graph_;
   std::map<std::string, Weight> weights_;
   std::map<ValueId, std::vector<float>> folded_;  // constants computed at load (dequantized weights)
+  std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
+
+  const float* constant_floats(ValueId id) const;  // null for computed values
+  void pack_linear_weights(const std::vector<ValueId>& block);
 
   friend class Execution;
 };
