@@ -46,6 +46,7 @@ add_subdirectory(runtime)
 add_subdirectory(graph)
 add_subdirectory(passes)
 add_subdirectory(importer)
+add_subdirectory(codegen)
 add_subdirectory(verify)
 add_subdirectory(cli)
 

@@ -1,5 +1,6 @@
 add_executable(loopvla
   main.cpp
+  cmd_codegen.cpp
   cmd_convert.cpp
   cmd_inspect.cpp
   cmd_optimize.cpp
@@ -8,4 +9,4 @@ add_executable(loopvla
   cmd_verify.cpp
   flag_lists.cpp
 )
-target_link_libraries(loopvla PRIVATE loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify CLI11::CLI11)
+target_link_libraries(loopvla PRIVATE loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify loopvla_codegen CLI11::CLI11)

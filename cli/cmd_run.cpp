@@ -7,7 +7,7 @@
 #include "graph/text_format.h"
 #include "importer/model_loader.h"
 #include "passes/pass_manager.h"
-#include "importer/tensor_io.h"
+#include "runtime/io/tensor_io.h"
 #include "runtime/error.h"
 #include "runtime/interpreter/interpreter.h"
 

@@ -3,7 +3,7 @@
 #include <memory>
 
 #include "cli/commands.h"
-#include "importer/atomic_file.h"
+#include "runtime/io/atomic_file.h"
 #include "runtime/error.h"
 #include "verify/verify.h"
 

@@ -16,5 +16,7 @@ Command add_print(CLI::App& app);
 Command add_convert(CLI::App& app);
 Command add_verify(CLI::App& app);
 Command add_optimize(CLI::App& app);
+Command add_codegen(CLI::App& app);
+Command add_build(CLI::App& app);
 
 }  // namespace loopvla::cli

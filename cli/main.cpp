@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
   add(loopvla::cli::add_convert);
   add(loopvla::cli::add_verify);
   add(loopvla::cli::add_optimize);
+  add(loopvla::cli::add_codegen);
+  add(loopvla::cli::add_build);
 
   try {
     app.parse(argc, argv);

@@ -3,7 +3,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "importer/safetensors.h"
+#include "runtime/io/safetensors.h"
 #include "runtime/error.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

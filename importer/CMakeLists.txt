@@ -1,5 +1,4 @@
 add_library(loopvla_importer
-  atomic_file.cpp
   checkpoint.cpp
   convert.cpp
   head_weights.cpp
@@ -10,12 +9,8 @@ add_library(loopvla_importer
   json_file.cpp
   model_loader.cpp
   optimize.cpp
-  tensor_io.cpp
-  safetensors.cpp
-  safetensors_writer.cpp
   synth.cpp
   tensor_store.cpp
   tensor_table.cpp
-  utf8.cpp
 )
-target_link_libraries(loopvla_importer PUBLIC loopvla_passes loopvla_graph loopvla_runtime nlohmann_json::nlohmann_json)
+target_link_libraries(loopvla_importer PUBLIC loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime nlohmann_json::nlohmann_json)

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <set>
 
-#include "importer/tensor_io.h"
+#include "runtime/io/tensor_io.h"
 #include "runtime/error.h"
 #include "runtime/random.h"
 

@@ -1,7 +1,7 @@
 #include "importer/model_file.h"
 
 #include "graph/text_format.h"
-#include "importer/safetensors_writer.h"
+#include "runtime/io/safetensors_writer.h"
 
 namespace loopvla {
 

@@ -5,7 +5,7 @@
 #include "graph/text_format.h"
 #include "graph/verifier.h"
 #include "importer/decoder_graph.h"
-#include "importer/safetensors.h"
+#include "runtime/io/safetensors.h"
 #include "runtime/error.h"
 #include "runtime/positions.h"
 

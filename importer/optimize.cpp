@@ -5,7 +5,7 @@
 
 #include "importer/model_file.h"
 #include "importer/model_loader.h"
-#include "importer/safetensors.h"
+#include "runtime/io/safetensors.h"
 #include "passes/memory_plan.h"
 #include "runtime/error.h"
 

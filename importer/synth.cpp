@@ -5,8 +5,8 @@
 #include <filesystem>
 #include <vector>
 
-#include "importer/atomic_file.h"
-#include "importer/safetensors_writer.h"
+#include "runtime/io/atomic_file.h"
+#include "runtime/io/safetensors_writer.h"
 #include "importer/tensor_table.h"
 #include "runtime/error.h"
 #include "runtime/random.h"

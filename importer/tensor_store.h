@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "importer/safetensors.h"
+#include "runtime/io/safetensors.h"
 
 namespace loopvla {
 

@@ -56,9 +56,22 @@ std::string HaltingRecipe::to_string() const {
   return "?";
 }
 
-HaltingState::HaltingState(HaltingRecipe recipe, int64_t bound) : recipe_(recipe), bound_(bound), r_{1.0} {}
+HaltingState::HaltingState(HaltingRecipe recipe, int64_t bound) : recipe_(recipe), bound_(bound) {
+  s_.reserve(static_cast<size_t>(bound));
+  p_.reserve(static_cast<size_t>(bound));
+  r_.reserve(static_cast<size_t>(bound) + 1);
+  r_.push_back(1.0);
+}
+
+void HaltingState::reset(HaltingRecipe recipe) {
+  recipe_ = recipe;
+  s_.clear();
+  p_.clear();
+  r_.assign(1, 1.0);
+}
 
 void HaltingState::push(double s) {
+  if (iterations() >= bound_) throw std::logic_error("halting: more iterations than the loop's bound");
   s = std::clamp(s, 0.0, 1.0);
   const double r = r_.back();
   s_.push_back(s);

@@ -29,7 +29,10 @@ struct HaltingRecipe {
 
 class HaltingState {
  public:
+  // Reserves room for `bound` iterations: push never allocates (generated steps rely on it).
   HaltingState(HaltingRecipe recipe, int64_t bound);
+  // Back to no iterations, under `recipe`, keeping the reserved room.
+  void reset(HaltingRecipe recipe);
 
   // Records iteration n's score s(n) (n = iterations() + 1); s is clamped to [0, 1].
   void push(double s);

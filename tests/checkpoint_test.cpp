@@ -8,7 +8,7 @@
 
 #include "importer/checkpoint.h"
 #include "importer/json_file.h"
-#include "importer/safetensors_writer.h"
+#include "runtime/io/safetensors_writer.h"
 #include "runtime/error.h"
 #include "tests/test_util.h"
 

@@ -7,7 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "importer/tensor_io.h"
+#include "runtime/io/tensor_io.h"
 #include "tests/test_util.h"
 
 namespace loopvla {

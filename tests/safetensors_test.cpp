@@ -4,7 +4,7 @@
 
 #include <string>
 
-#include "importer/safetensors.h"
+#include "runtime/io/safetensors.h"
 #include "runtime/error.h"
 #include "tests/test_util.h"
 

@@ -3,8 +3,8 @@
 #include <cstring>
 #include <filesystem>
 
-#include "importer/safetensors.h"
-#include "importer/safetensors_writer.h"
+#include "runtime/io/safetensors.h"
+#include "runtime/io/safetensors_writer.h"
 #include "runtime/error.h"
 #include "tests/test_util.h"
 

@@ -7,8 +7,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "importer/safetensors.h"
-#include "importer/safetensors_writer.h"
+#include "runtime/io/safetensors.h"
+#include "runtime/io/safetensors_writer.h"
 #include "importer/synth.h"
 #include "runtime/dtype.h"
 #include "tests/test_util.h"

@@ -6,7 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "importer/atomic_file.h"
+#include "runtime/io/atomic_file.h"
 #include "runtime/error.h"
 
 namespace loopvla {

@@ -6,7 +6,7 @@
 
 #include "graph/ir.h"
 #include "importer/model_loader.h"
-#include "importer/tensor_io.h"
+#include "runtime/io/tensor_io.h"
 #include "runtime/error.h"
 #include "runtime/interpreter/interpreter.h"
 #include "runtime/random.h"

@@ -1,4 +1,4 @@
-#include "importer/utf8.h"
+#include "runtime/io/utf8.h"
 
 #include <cstdint>
 

@@ -1,9 +1,9 @@
-#include "importer/tensor_io.h"
+#include "runtime/io/tensor_io.h"
 
 #include <cstring>
 
-#include "importer/safetensors.h"
-#include "importer/safetensors_writer.h"
+#include "runtime/io/safetensors.h"
+#include "runtime/io/safetensors_writer.h"
 #include "runtime/error.h"
 
 namespace loopvla {

@@ -1,10 +1,10 @@
-#include "importer/safetensors_writer.h"
+#include "runtime/io/safetensors_writer.h"
 
 #include <algorithm>
 
 #include <nlohmann/json.hpp>
 
-#include "importer/atomic_file.h"
+#include "runtime/io/atomic_file.h"
 #include "runtime/error.h"
 #include "runtime/mapped_file.h"
 

@@ -1,4 +1,4 @@
-#include "importer/safetensors.h"
+#include "runtime/io/safetensors.h"
 
 #include <algorithm>
 #include <cstring>
@@ -6,7 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "importer/utf8.h"
+#include "runtime/io/utf8.h"
 #include "runtime/error.h"
 
 namespace loopvla {

@@ -1,4 +1,4 @@
-#include "importer/atomic_file.h"
+#include "runtime/io/atomic_file.h"
 
 #include <fcntl.h>
 #include <unistd.h>

@@ -1,0 +1,48 @@
+// `loopvla codegen` and `loopvla build`: one model file -> a self-contained project directory
+//
+//   DIR/model.cpp        the forward pass, specialized (codegen/emit_model.h)
+//   DIR/policy.h         its C API
+//   DIR/weights.bin      packed weights (runtime/packed_weights.h)
+//   DIR/CMakeLists.txt   builds libpolicy.a and the `policy` program
+//   DIR/runtime/...      the runtime sources they compile (kernels, halting, file I/O)
+//
+// and, for build, DIR/build/policy and DIR/build/libpolicy.a.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "graph/ir.h"
+
+namespace loopvla::codegen {
+
+struct CodegenOptions {
+  int64_t max_seq_len = 0;  // 0: the graph's bound, at most kDefaultMaxSeqLen
+  std::string source;       // shown in the generated files' header comments
+};
+
+inline constexpr int64_t kDefaultMaxSeqLen = 1024;
+
+struct CodegenReport {
+  int64_t max_seq_len = 0;
+  int64_t arena_bytes = 0;
+  int64_t weights_bytes = 0;
+  size_t files = 0;
+};
+
+// Writes the project into `dir` (built under a temporary name and renamed into place; an existing
+// `dir` is replaced only when it is itself a generated project). Throws InputError for graphs
+// codegen cannot express, naming the op.
+CodegenReport generate_project(const Graph& graph, const std::string& dir, const CodegenOptions& options);
+
+// Configures and builds DIR/build with CMake (the compiler loopvla was built with, Release).
+// Throws InputError with the end of the build log when the build fails.
+void build_project(const std::string& dir);
+
+// Whether `dir` holds a generated project (policy.h and model.cpp with the generator's mark).
+bool is_generated_project(const std::string& dir);
+
+// The built policy program of a generated project, or "" when it has not been built.
+std::string built_policy_program(const std::string& dir);
+
+}  // namespace loopvla::codegen

@@ -1,0 +1,134 @@
+#include "codegen/weights_layout.h"
+
+#include <cstring>
+#include <functional>
+#include <stdexcept>
+
+#include "runtime/error.h"
+#include "runtime/io/atomic_file.h"
+#include "runtime/kernels.h"
+#include "runtime/packed_weights.h"
+#include "runtime/random.h"
+
+namespace loopvla::codegen {
+namespace {
+
+bool is_constant(const Node& n) { return n.kind == OpKind::kWeight || n.kind == OpKind::kDequantize; }
+
+void note_uses(const Graph& g, const std::vector<ValueId>& block, std::map<ValueId, ConstantUse>& uses) {
+  for (ValueId id : block) {
+    const Node& n = g.node(id);
+    if (n.region) note_uses(g, n.region->nodes, uses);
+    if (n.kind == OpKind::kDequantize) continue;  // its operands are read raw, at open
+    for (size_t i = 0; i < n.operands.size(); ++i) {
+      const Node& operand = g.node(n.operands[i]);
+      const bool weight_operand = i == 1 && (n.kind == OpKind::kLinear || n.kind == OpKind::kGateUpSwiglu);
+      if (weight_operand && !is_constant(operand)) {
+        throw InputError("codegen: '" + n.name + "' multiplies by a computed value; generated runtimes need constant linear weights");
+      }
+      if (!is_constant(operand)) continue;
+      (weight_operand ? uses[n.operands[i]].linear : uses[n.operands[i]].plain) = true;
+    }
+  }
+}
+
+const char* layout_name(Layout l) { return l == Layout::kFloats ? "f32" : l == Layout::kLinear ? "linear" : "raw"; }
+
+int64_t element_count(const std::vector<int64_t>& shape) {
+  int64_t n = 1;
+  for (int64_t d : shape) n *= d;
+  return n;
+}
+
+// The entry's payload bytes: converted, packed or copied.
+std::vector<std::byte> entry_bytes(const Graph& g, const PackedEntry& e) {
+  const WeightRef& ref = *g.find_weight(e.weight);
+  std::vector<std::byte> out(static_cast<size_t>(e.bytes));
+  if (e.layout == Layout::kRaw) {
+    std::memcpy(out.data(), ref.bytes.data(), ref.bytes.size());
+    return out;
+  }
+  std::vector<float> plain(static_cast<size_t>(element_count(ref.shape)));
+  convert_to_f32(ref.dtype, ref.bytes.data(), plain.data(), plain.size());
+  if (e.layout == Layout::kFloats) {
+    std::memcpy(out.data(), plain.data(), plain.size() * sizeof(float));
+  } else {
+    kernels::pack_linear_weights(plain.data(), ref.shape[0], ref.shape[1], reinterpret_cast<float*>(out.data()));
+  }
+  return out;
+}
+
+}  // namespace
+
+std::map<ValueId, ConstantUse> constant_uses(const Graph& graph) {
+  std::map<ValueId, ConstantUse> uses;
+  note_uses(graph, graph.top(), uses);
+  return uses;
+}
+
+const PackedEntry& WeightsLayout::find(const std::string& weight, Layout layout) const {
+  for (const PackedEntry& e : entries) {
+    if (e.weight == weight && e.layout == layout) return e;
+  }
+  throw std::logic_error("codegen: no packed entry for " + weight + " (" + layout_name(layout) + ")");
+}
+
+WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, ConstantUse>& uses) {
+  WeightsLayout layout;
+  auto add = [&](const std::string& weight, Layout l) {
+    for (const PackedEntry& e : layout.entries) if (e.weight == weight && e.layout == l) return;
+    const WeightRef* ref = graph.find_weight(weight);
+    if (ref == nullptr) throw std::logic_error("codegen: weight @" + weight + " has no bytes");
+    if (l != Layout::kRaw && !is_float_dtype(ref->dtype)) throw InputError("codegen: weight @" + weight + " is not a float tensor");
+    if (l == Layout::kLinear && ref->shape.size() != 2) throw InputError("codegen: linear weight @" + weight + " is not 2-D");
+    PackedEntry e{weight, l, ref->shape, layout.payload_bytes, 0};
+    e.bytes = l == Layout::kRaw ? static_cast<int64_t>(ref->bytes.size())
+              : l == Layout::kFloats ? element_count(ref->shape) * 4
+                                     : kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4;
+    const int64_t align = static_cast<int64_t>(kPackedWeightsAlignment);
+    layout.payload_bytes += (e.bytes + align - 1) / align * align;
+    layout.entries.push_back(std::move(e));
+  };
+  for (const auto& [id, use] : uses) {
+    const Node& n = graph.node(id);
+    if (n.kind == OpKind::kDequantize) {
+      for (ValueId part : n.operands) add(attr_string(graph.node(part), "name"), Layout::kRaw);
+      continue;
+    }
+    const std::string& name = attr_string(n, "name");
+    if (use.plain) add(name, Layout::kFloats);
+    if (use.linear) add(name, Layout::kLinear);
+  }
+  std::string description = "loopvla packed weights v1\n";
+  for (const PackedEntry& e : layout.entries) {
+    description += e.weight + " " + layout_name(e.layout) + " [";
+    for (int64_t d : e.shape) description += std::to_string(d) + ",";
+    description += "] " + std::to_string(e.offset) + " " + std::to_string(e.bytes) + "\n";
+  }
+  layout.hash = stable_hash(description);
+  return layout;
+}
+
+void write_packed_weights(const Graph& graph, const WeightsLayout& layout, const std::string& path) {
+  const std::vector<std::byte> zeros(kPackedWeightsAlignment);
+  auto for_each_piece = [&](const std::function<void(const std::byte*, size_t)>& consume) {
+    int64_t at = 0;
+    for (const PackedEntry& e : layout.entries) {
+      const std::vector<std::byte> bytes = entry_bytes(graph, e);
+      consume(bytes.data(), bytes.size());
+      at = e.offset + e.bytes;
+      const int64_t padded = (at + static_cast<int64_t>(zeros.size()) - 1) / static_cast<int64_t>(zeros.size()) * static_cast<int64_t>(zeros.size());
+      consume(zeros.data(), static_cast<size_t>(padded - at));
+    }
+  };
+  PackedChecksum checksum;
+  for_each_piece([&](const std::byte* data, size_t size) { checksum.update(data, size); });
+  std::byte header[kPackedWeightsHeaderBytes];
+  packed_weights_header(layout.hash, static_cast<uint64_t>(layout.payload_bytes), checksum.finish(), header);
+  AtomicFile file(path);
+  file.write(std::span<const std::byte>(header, sizeof header));
+  for_each_piece([&](const std::byte* data, size_t size) { file.write(std::span<const std::byte>(data, size)); });
+  file.commit();
+}
+
+}  // namespace loopvla::codegen

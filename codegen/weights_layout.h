@@ -1,0 +1,50 @@
+// Which bytes the packed weights file of a generated runtime holds, where, and in which layout;
+// and the writer of that file (runtime/packed_weights.h documents its header).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "graph/ir.h"
+
+namespace loopvla::codegen {
+
+// How generated code reads a constant: as plain row-major floats, as a linear layer's weights
+// (kernels::pack_linear_weights layout), or, for the integer payload and scales of a quantized
+// weight, as the stored bytes (decoded at open).
+enum class Layout : uint8_t { kFloats, kLinear, kRaw };
+
+struct ConstantUse {
+  bool plain = false;   // read as floats by some op
+  bool linear = false;  // the weight operand of a linear or gate_up_swiglu
+};
+
+// Every weight and dequantize node the graph's ops read, with how they read it. A linear weight
+// operand must be a constant: generated code packs weights once, not per step.
+std::map<ValueId, ConstantUse> constant_uses(const Graph& graph);
+
+struct PackedEntry {
+  std::string weight;  // the graph weight's name
+  Layout layout = Layout::kFloats;
+  std::vector<int64_t> shape;
+  int64_t offset = 0;  // in the payload, a multiple of 64
+  int64_t bytes = 0;
+};
+
+struct WeightsLayout {
+  std::vector<PackedEntry> entries;
+  int64_t payload_bytes = 0;
+  uint64_t hash = 0;  // of every entry's name, layout, shape, offset and size
+
+  const PackedEntry& find(const std::string& weight, Layout layout) const;
+};
+
+WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, ConstantUse>& uses);
+
+// Writes the packed file atomically (converted to f32 and packed on the way; two passes over the
+// weights, the first for the checksum, so memory stays at one tensor).
+void write_packed_weights(const Graph& graph, const WeightsLayout& layout, const std::string& path);
+
+}  // namespace loopvla::codegen

@@ -1,0 +1,72 @@
+// The packed weights file of a generated runtime: every tensor the generated code reads, laid out
+// for SIMD loads and mapped at start, behind a header the code checks before trusting a byte.
+//
+//   offset  size  field
+//        0     8  magic "LVPACKW\0"
+//        8     4  format version (kPackedWeightsVersion), little-endian u32
+//       12     4  header bytes (64)
+//       16     8  layout hash: of the tensor table the code was generated with (names, kinds,
+//                 offsets, sizes); code and file must agree
+//       24     8  payload bytes
+//       32     8  payload checksum (packed_weights_checksum)
+//       40    24  zero
+//       64     …  payload: tensors at 64-byte aligned offsets, as the generated table says
+//
+// Float tensors are f32; linear weights are in kernels::pack_linear_weights layout; quantized
+// weights keep their integer payload and scales (decoded at open).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+namespace loopvla {
+
+class MappedFile;
+
+inline constexpr char kPackedWeightsMagic[8] = {'L', 'V', 'P', 'A', 'C', 'K', 'W', '\0'};
+inline constexpr uint32_t kPackedWeightsVersion = 1;
+inline constexpr uint64_t kPackedWeightsHeaderBytes = 64;
+inline constexpr uint64_t kPackedWeightsAlignment = 64;
+
+// A 64-bit checksum of a byte stream (four interleaved multiply-xorshift lanes over 8-byte words:
+// it runs at memory speed, so open can afford to check every byte). Fed in pieces or at once, the
+// same bytes give the same value.
+class PackedChecksum {
+ public:
+  void update(const std::byte* data, size_t size);
+  uint64_t finish() const;
+
+ private:
+  void block(const std::byte* data);
+  uint64_t lanes_[4] = {0x243f6a8885a308d3ull, 0x13198a2e03707344ull, 0xa4093822299f31d0ull, 0x082efa98ec4e6c89ull};
+  std::byte pending_[32] = {};
+  size_t pending_size_ = 0;
+  uint64_t total_ = 0;
+};
+
+uint64_t packed_weights_checksum(const std::byte* data, size_t size);
+
+// The 64-byte header for a payload of `payload_bytes` whose checksum is `checksum`.
+void packed_weights_header(uint64_t layout_hash, uint64_t payload_bytes, uint64_t checksum, std::byte header[64]);
+
+class PackedWeights {
+ public:
+  // Maps `path` and checks magic, version, sizes, layout hash and checksum. Throws InputError
+  // naming the path and the field that does not match.
+  PackedWeights(const std::string& path, uint64_t expected_layout_hash);
+  ~PackedWeights();
+  PackedWeights(const PackedWeights&) = delete;
+  PackedWeights& operator=(const PackedWeights&) = delete;
+
+  const std::byte* payload() const { return payload_; }
+  uint64_t payload_bytes() const { return payload_bytes_; }
+
+ private:
+  std::unique_ptr<MappedFile> file_;
+  const std::byte* payload_ = nullptr;
+  uint64_t payload_bytes_ = 0;
+};
+
+}  // namespace loopvla

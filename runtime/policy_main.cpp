@@ -1,0 +1,210 @@
+// The `policy` program of a generated runtime (codegen copies this file into every project; it
+// is compiled there, against that model's policy.h). Reads a safetensors file of named inputs,
+// runs one control step through the C API and writes the outputs under the names and shapes
+// `loopvla run` uses.
+//
+//   policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace]
+//          [--repeat N]
+//
+// --weights defaults to $POLICY_WEIGHTS, else weights.bin beside the program or one folder up.
+// position_ids, when the model takes them and the file lacks them, are computed as `loopvla run`
+// does (0..S-1, or M-RoPE ids from the image placeholders and image_grid_thw).
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "policy.h"
+#include "runtime/error.h"
+#include "runtime/host_tensor.h"
+#include "runtime/io/tensor_io.h"
+#include "runtime/positions.h"
+
+namespace {
+
+using loopvla::HostTensor;
+using loopvla::InputError;
+
+struct Args {
+  std::string inputs, output, weights, recipe;
+  bool trace = false;
+  int repeat = 1;
+};
+
+[[noreturn]] void usage(const std::string& problem) {
+  throw InputError(problem + "\nusage: policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N]");
+}
+
+Args parse(int argc, char** argv) {
+  Args a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string flag = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) usage(flag + " needs a value");
+      return argv[++i];
+    };
+    if (flag == "--inputs") a.inputs = value();
+    else if (flag == "-o" || flag == "--output") a.output = value();
+    else if (flag == "--weights") a.weights = value();
+    else if (flag == "--recipe") a.recipe = value();
+    else if (flag == "--trace") a.trace = true;
+    else if (flag == "--repeat") a.repeat = std::atoi(value().c_str());
+    else usage("unknown flag '" + flag + "'");
+  }
+  if (a.inputs.empty() || a.output.empty()) usage("--inputs and -o are required");
+  if (a.repeat < 1) usage("--repeat must be at least 1");
+  return a;
+}
+
+std::string default_weights(const char* argv0) {
+  if (const char* env = std::getenv("POLICY_WEIGHTS")) return env;
+  std::error_code ec;
+  std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (ec) exe = argv0;
+  for (const auto& dir : {exe.parent_path(), exe.parent_path().parent_path()}) {
+    if (std::filesystem::exists(dir / "weights.bin")) return (dir / "weights.bin").string();
+  }
+  throw InputError("no weights.bin beside " + exe.string() + " or one folder up; give --weights");
+}
+
+// position_ids as `loopvla run` computes them, when the model takes them and the file lacks them.
+void complete_positions(std::map<std::string, HostTensor>& inputs) {
+  for (int i = 0; i < policy_input_count(); ++i) {
+    const policy_tensor spec = policy_input_spec(i);
+    if (std::string(spec.name) != "position_ids" || inputs.count("position_ids")) continue;
+    const auto ids = inputs.find("input_ids");
+    if (ids == inputs.end() || ids->second.dtype != loopvla::DType::kI64 || ids->second.shape.size() != 1) {
+      throw InputError("input 'input_ids' must be given as a 1-D integer tensor");
+    }
+    const int64_t seq = ids->second.shape[0];
+    if (spec.rank == 1) {
+      inputs["position_ids"] = HostTensor::ints({seq}, loopvla::sequential_positions(seq));
+      continue;
+    }
+    std::vector<loopvla::ImageGrid> grids;
+    if (const auto g = inputs.find("image_grid_thw"); g != inputs.end()) {
+      if (g->second.dtype != loopvla::DType::kI64 || g->second.shape.size() != 2 || g->second.shape[1] != 3) {
+        throw InputError("input 'image_grid_thw' must be an integer tensor [images, 3]");
+      }
+      for (int64_t r = 0; r < g->second.shape[0]; ++r) grids.push_back({g->second.i64[3 * r], g->second.i64[3 * r + 1], g->second.i64[3 * r + 2]});
+    }
+    inputs["position_ids"] = HostTensor::ints({3, seq}, loopvla::mrope_positions(ids->second.i64, POLICY_IMAGE_TOKEN_ID, grids, POLICY_SPATIAL_MERGE));
+  }
+}
+
+// Points the step's inputs at the file's tensors, checking dtype, rank, dims and one S for all.
+policy_inputs bind_inputs(const std::map<std::string, HostTensor>& inputs) {
+  policy_inputs in{};
+  in.seq_len = 0;
+  for (int i = 0; i < policy_input_count(); ++i) {
+    const policy_tensor spec = policy_input_spec(i);
+    const auto it = inputs.find(spec.name);
+    if (it == inputs.end()) throw InputError(std::string("input '") + spec.name + "' is required");
+    const HostTensor& t = it->second;
+    const bool ints = spec.dtype == POLICY_I64;
+    if ((t.dtype == loopvla::DType::kI64) != ints) throw InputError(std::string("input '") + spec.name + "' must be " + (ints ? "integer" : "float"));
+    if (static_cast<int>(t.shape.size()) != spec.rank) throw InputError(std::string("input '") + spec.name + "' has shape " + loopvla::shape_string(t.shape));
+    for (int d = 0; d < spec.rank; ++d) {
+      if (spec.shape[d] == -1) {
+        if (in.seq_len == 0) in.seq_len = t.shape[d];
+        if (t.shape[d] != in.seq_len) throw InputError(std::string("input '") + spec.name + "' disagrees with another input on the sequence length");
+      } else if (t.shape[d] != spec.shape[d]) {
+        throw InputError(std::string("input '") + spec.name + "' has shape " + loopvla::shape_string(t.shape));
+      }
+    }
+    policy_set_input(&in, i, ints ? static_cast<const void*>(t.i64.data()) : static_cast<const void*>(t.f32.data()));
+  }
+  return in;
+}
+
+std::map<std::string, HostTensor> collect_outputs(const policy_outputs& out) {
+  std::map<std::string, HostTensor> tensors;
+  for (int i = 0; i < policy_output_count(); ++i) {
+    const policy_tensor t = policy_output(&out, i);
+    std::vector<int64_t> shape(t.shape, t.shape + t.rank);
+    int64_t count = 1;
+    for (int64_t d : shape) count *= d;
+    if (t.dtype == POLICY_I64) {
+      const auto* p = static_cast<const int64_t*>(t.data);
+      tensors[t.name] = HostTensor::ints(shape, std::vector<int64_t>(p, p + count));
+    } else {
+      const auto* p = static_cast<const float*>(t.data);
+      tensors[t.name] = HostTensor::floats(shape, std::vector<float>(p, p + count));
+    }
+  }
+  return tensors;
+}
+
+// Per iteration: s, p, remaining mass after it, and whether the rule stopped there.
+void print_trace(const std::map<std::string, HostTensor>& out) {
+  const auto s = out.find("halting_s"), p = out.find("halting_p"), r = out.find("remaining");
+  const auto run = out.find("iterations_run"), selected = out.find("selected_iteration");
+  if (s == out.end() || p == out.end() || r == out.end() || run == out.end() || selected == out.end()) {
+    std::printf("trace: this model has no halting loop\n");
+    return;
+  }
+  const int64_t n = run->second.i64.at(0);
+  for (int64_t i = 0; i < n; ++i) {
+    double cumulative = 0;
+    for (int64_t j = 0; j <= i; ++j) cumulative += p->second.f32[static_cast<size_t>(j)];
+    std::printf("iteration %lld: s %.6f  p %.6f  sum p %.6f  remaining %.6f  %s\n", static_cast<long long>(i + 1), static_cast<double>(s->second.f32[static_cast<size_t>(i)]),
+                static_cast<double>(p->second.f32[static_cast<size_t>(i)]), cumulative, static_cast<double>(r->second.f32[static_cast<size_t>(i + 1)]),
+                i + 1 == n ? (n == POLICY_MAX_ITERATIONS ? "stop (bound)" : "stop") : "continue");
+  }
+  std::printf("selected iteration %lld of %lld run\n", static_cast<long long>(selected->second.i64.at(0)), static_cast<long long>(n));
+}
+
+int run(int argc, char** argv) {
+  const Args args = parse(argc, argv);
+  policy_recipe recipe = policy_default_recipe();
+  char error[512] = "";
+  if (!args.recipe.empty() && policy_parse_recipe(args.recipe.c_str(), &recipe, error, sizeof error) != 0) throw InputError(error);
+  auto inputs = loopvla::read_tensor_file(args.inputs);
+  complete_positions(inputs);
+  const policy_inputs in = bind_inputs(inputs);
+  const std::string weights = args.weights.empty() ? default_weights(argv[0]) : args.weights;
+  const auto open_start = std::chrono::steady_clock::now();
+  policy_handle* handle = policy_open(weights.c_str(), error, sizeof error);
+  if (handle == nullptr) throw InputError(error);
+  const double open_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - open_start).count();
+  policy_outputs out{};
+  std::vector<double> step_ms;
+  for (int i = 0; i < args.repeat; ++i) {
+    const auto start = std::chrono::steady_clock::now();
+    if (policy_step(handle, &in, &recipe, &out) != 0) {
+      const std::string reason = policy_last_error(handle);
+      policy_close(handle);
+      throw InputError(reason);
+    }
+    step_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+  }
+  const auto tensors = collect_outputs(out);
+  policy_close(handle);
+  loopvla::write_tensor_file(args.output, tensors, {{"loopvla.source", "policy"}});
+  if (args.trace) print_trace(tensors);
+  std::sort(step_ms.begin(), step_ms.end());
+  std::printf("wrote %s (%zu tensors); open %.2f ms, step %.2f ms (median of %d)\n", args.output.c_str(), tensors.size(), open_ms,
+              step_ms[step_ms.size() / 2], args.repeat);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "policy: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "policy: internal error: %s\n", e.what());
+    return 70;
+  }
+}
