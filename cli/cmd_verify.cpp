@@ -17,8 +17,8 @@ Command add_verify(CLI::App& app) {
   auto args = std::make_shared<Args>();
   VerifyOptions& o = args->options;
   CLI::App* sub = app.add_subcommand("verify", "Prove two stages of a model compute the same numbers (exit 0 pass, 1 fail, 2 unusable)");
-  sub->add_option("A", args->a, "reference side: HF directory or loopvla model file")->required();
-  sub->add_option("B", args->b, "compared side: HF directory or loopvla model file")->required();
+  sub->add_option("A", args->a, "reference side: HF directory, loopvla model file, or built generated runtime directory")->required();
+  sub->add_option("B", args->b, "compared side: HF directory, loopvla model file, or built generated runtime directory")->required();
   sub->add_option("--inputs", o.inputs_path, "safetensors file of inputs");
   sub->add_flag("--random-inputs", o.random_inputs, "seeded random inputs valid for both models (saved for replay)");
   sub->add_option("--seed", o.seed, "seed of the random inputs")->capture_default_str();

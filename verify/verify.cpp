@@ -11,6 +11,7 @@
 #include "runtime/interpreter/interpreter.h"
 #include "runtime/random.h"
 #include "verify/plot.h"
+#include "verify/stage.h"
 
 namespace loopvla {
 namespace {
@@ -20,9 +21,11 @@ struct InputNeeds {
   int64_t vocab = 0;
   std::vector<std::pair<int64_t, int64_t>> placeholders;  // (token id, count) appended after the prompt
   int64_t image_token = -1, visual_tokens = 0, hidden = 0;
+  std::set<int64_t> avoided;  // ids random text must not use (image placeholders of M-RoPE models)
 };
 
 void collect_needs(const Graph& g, InputNeeds& needs) {
+  if (const auto it = g.attrs().find("image_token_id"); it != g.attrs().end()) needs.avoided.insert(std::get<int64_t>(it->second));
   for (ValueId id : g.top()) {
     const Node& n = g.node(id);
     if (n.kind == OpKind::kEmbed) {
@@ -45,7 +48,7 @@ void collect_needs(const Graph& g, InputNeeds& needs) {
 
 std::map<std::string, HostTensor> random_inputs(const InputNeeds& needs, const VerifyOptions& o) {
   if (needs.vocab == 0) throw InputError("verify: cannot make random inputs: a model has no embedding");
-  std::set<int64_t> special;
+  std::set<int64_t> special = needs.avoided;
   for (const auto& [t, c] : needs.placeholders) special.insert(t);
   if (needs.image_token >= 0) special.insert(needs.image_token);
   SplitMix64 rng(o.seed);
@@ -94,16 +97,14 @@ class Verification {
   Verification(const VerifyOptions& o) : o_(o) {}
 
   VerifyResult run(const std::string& path_a, const std::string& path_b) {
-    const Graph a = load_graph(path_a), b = load_graph(path_b);
-    auto inputs = prepare_inputs(a, b);
-    std::map<std::string, HostTensor> inputs_b = inputs;
-    complete_inputs(a, inputs);
-    complete_inputs(b, inputs_b);
+    const Stage a(path_a), b(path_b);
+    const auto inputs = prepare_inputs(a, b);
     RunOptions options;
     options.mark_all = o_.mark_all;
     options.recipe = o_.recipe;
-    const auto ra = Interpreter(a).run_traced(inputs, options);
-    const auto rb = Interpreter(b).run_traced(inputs_b, options);
+    if (o_.mark_all && (a.is_runtime() || b.is_runtime())) text_ << "note: a generated runtime has no per-layer marks; --mark all compares outputs only\n";
+    const auto ra = a.run(inputs, options);
+    const auto rb = b.run(inputs, options);
     report_["a"] = path_a;
     report_["b"] = path_b;
     report_["tolerance"] = {{"atol", o_.tolerance.atol}, {"rtol", o_.tolerance.rtol}, {"check_stat", o_.tolerance.check_stat}};
@@ -113,14 +114,17 @@ class Verification {
   }
 
  private:
-  std::map<std::string, HostTensor> prepare_inputs(const Graph& a, const Graph& b) {
+  std::map<std::string, HostTensor> prepare_inputs(const Stage& a, const Stage& b) {
     if (!o_.inputs_path.empty()) {
       report_["inputs"] = o_.inputs_path;
       return read_tensor_file(o_.inputs_path);
     }
+    if (a.graph() == nullptr && b.graph() == nullptr) {
+      throw InputError("verify: random inputs need a model on one side (two generated runtimes carry no IR); give --inputs");
+    }
     InputNeeds needs;
-    collect_needs(a, needs);
-    collect_needs(b, needs);
+    if (a.graph() != nullptr) collect_needs(*a.graph(), needs);
+    if (b.graph() != nullptr) collect_needs(*b.graph(), needs);
     auto inputs = random_inputs(needs, o_);
     const std::string path = o_.save_inputs.empty()
                                  ? (std::filesystem::temp_directory_path() / ("loopvla-verify-inputs-seed" + std::to_string(o_.seed) + ".safetensors")).string()
