@@ -44,8 +44,10 @@ std::vector<uint8_t> safetensors_image(const std::string& header, size_t data_by
   return out;
 }
 
-CommandResult run_cli(const std::string& arguments) {
-  const std::string command = std::string(LOOPVLA_CLI) + " " + arguments + " 2>&1";
+CommandResult run_cli(const std::string& arguments) { return run_command(std::string(LOOPVLA_CLI) + " " + arguments); }
+
+CommandResult run_command(const std::string& command_line) {
+  const std::string command = command_line + " 2>&1";
   CommandResult result;
   FILE* pipe = ::popen(command.c_str(), "r");
   if (pipe == nullptr) throw std::runtime_error("popen failed");

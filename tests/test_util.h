@@ -33,5 +33,7 @@ struct CommandResult {
 };
 // Runs the loopvla binary with `arguments` (a shell-quoted string).
 CommandResult run_cli(const std::string& arguments);
+// Runs a shell command line.
+CommandResult run_command(const std::string& command);
 
 }  // namespace loopvla::test

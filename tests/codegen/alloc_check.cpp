@@ -1,0 +1,108 @@
+// Counts heap allocations inside policy_step of a generated runtime (linked against its
+// libpolicy.a). Every allocation function of the C library and of C++ goes through the counters
+// below; the count must stay at zero from the end of policy_open to policy_close.
+//   alloc_check WEIGHTS ACTION_ID SUFFICIENCY_ID
+// Steps a 51-token prompt (40 text tokens, 8 action and 3 sufficiency placeholders) under several
+// recipes, three times each, and prints the allocations seen in open (must be some: the counters
+// work) and in the steps (must be none).
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+#include <vector>
+
+#include "policy.h"
+
+extern "C" void* __libc_malloc(size_t);
+extern "C" void* __libc_calloc(size_t, size_t);
+extern "C" void* __libc_realloc(void*, size_t);
+extern "C" void* __libc_memalign(size_t, size_t);
+
+namespace {
+bool counting = false;
+long allocations = 0;
+void note() {
+  if (counting) ++allocations;
+}
+}  // namespace
+
+extern "C" void* malloc(size_t n) {
+  note();
+  return __libc_malloc(n);
+}
+extern "C" void* calloc(size_t count, size_t n) {
+  note();
+  return __libc_calloc(count, n);
+}
+extern "C" void* realloc(void* p, size_t n) {
+  note();
+  return __libc_realloc(p, n);
+}
+extern "C" void* aligned_alloc(size_t alignment, size_t n) {
+  note();
+  return __libc_memalign(alignment, n);
+}
+extern "C" int posix_memalign(void** out, size_t alignment, size_t n) {
+  note();
+  *out = __libc_memalign(alignment, n);
+  return *out != nullptr ? 0 : 12;
+}
+
+int main(int argc, char** argv) {
+  if (argc != 4) {
+    std::fprintf(stderr, "usage: alloc_check WEIGHTS ACTION_ID SUFFICIENCY_ID\n");
+    return 2;
+  }
+  std::vector<int64_t> ids;
+  for (int64_t t = 1; t <= 40; ++t) ids.push_back(t);
+  for (int i = 0; i < 8; ++i) ids.push_back(std::atoll(argv[2]));
+  for (int i = 0; i < 3; ++i) ids.push_back(std::atoll(argv[3]));
+  const int64_t seq = static_cast<int64_t>(ids.size());
+  std::vector<int64_t> positions;  // text only: t = h = w = 0..S-1 (one row, or three for M-RoPE)
+  for (int row = 0; row < 3; ++row) for (int64_t t = 0; t < seq; ++t) positions.push_back(t);
+
+  char error[512];
+  counting = true;  // open allocates (arena, scratch): seeing that proves the counters work
+  policy_handle* h = policy_open(argv[1], error, sizeof error);
+  counting = false;
+  const long open_allocations = allocations;
+  allocations = 0;
+  if (h == nullptr) {
+    std::fprintf(stderr, "open: %s\n", error);
+    return 2;
+  }
+  policy_inputs in{};
+  in.seq_len = seq;
+  for (int i = 0; i < policy_input_count(); ++i) {
+    const policy_tensor spec = policy_input_spec(i);
+    if (std::strcmp(spec.name, "input_ids") == 0) policy_set_input(&in, i, ids.data());
+    else if (std::strcmp(spec.name, "position_ids") == 0) policy_set_input(&in, i, positions.data());
+    else {
+      std::fprintf(stderr, "alloc_check: unexpected input %s\n", spec.name);
+      return 2;
+    }
+  }
+  const char* recipes[] = {"fixed:1", "fixed:4", "optimal", "adaptive:0.5", "adaptive:0.99", "adaptive:1"};
+  policy_outputs out{};
+  int steps = 0;
+  for (const char* text : recipes) {
+    policy_recipe recipe;
+    if (policy_parse_recipe(text, &recipe, error, sizeof error) != 0) {
+      std::fprintf(stderr, "recipe %s: %s\n", text, error);
+      return 2;
+    }
+    for (int repeat = 0; repeat < 3; ++repeat) {
+      counting = true;
+      const int status = policy_step(h, &in, &recipe, &out);
+      counting = false;
+      if (status != 0) {
+        std::fprintf(stderr, "step: %s\n", policy_last_error(h));
+        return 2;
+      }
+      ++steps;
+    }
+  }
+  policy_close(h);
+  std::printf("policy_open: %ld heap allocations; %d steps: %ld heap allocations inside policy_step\n", open_allocations, steps, allocations);
+  return allocations == 0 && open_allocations > 0 ? 0 : 1;
+}

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# CTest fixture for tests/codegen_test.cpp: builds the generated runtimes once for all its tests.
+#   build_projects.sh LOOPVLA CXX WORK
+# WORK/bundled-*: the bundled example model (scripts/demo.sh's: tiny Qwen3-VL synth, 1 + 2x4,
+#   cross-attention sufficiency head), optimized with the default passes, built.
+# WORK/small-*:   a loop model with realistic proportions (the `small` synth: hidden 256, 8 layers,
+#   GQA 8:2, head_dim 64), 2 anchors + 3 shared x 4, MLP sufficiency head, int8 weights, built.
+# WORK/inputs.safetensors: random inputs for the bundled model.
+# WORK/alloc_check: tests/codegen/alloc_check.cpp linked against the bundled libpolicy.a.
+set -euo pipefail
+loopvla="$1"; cxx="$2"; work="$3"
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+rm -rf "$work" && mkdir -p "$work" && cd "$work"
+
+"$loopvla" synth --preset tiny --arch qwen3-vl --dtype bf16 --seed 7 -o bundled-hf > /dev/null
+"$loopvla" convert bundled-hf -o bundled-loop.safetensors --anchor-layers 1 --loop-layers 2 --iterations 4 --action-tokens 8 \
+  --chunk 8 --action-dim 7 --sufficiency-tokens 3 --sufficiency-head cross_attention --seed 7 > /dev/null
+"$loopvla" optimize bundled-loop.safetensors -o bundled-opt.safetensors > /dev/null
+"$loopvla" build bundled-opt.safetensors -o bundled-rt > /dev/null
+
+"$loopvla" synth --preset small --arch qwen3 --dtype bf16 --seed 11 -o small-hf > /dev/null
+"$loopvla" convert small-hf -o small-loop.safetensors --anchor-layers 2 --loop-layers 3 --iterations 4 --action-tokens 8 \
+  --chunk 8 --action-dim 7 --sufficiency-tokens 3 --sufficiency-head mlp --mask structured --action-bidirectional --seed 11 > /dev/null
+"$loopvla" optimize small-loop.safetensors -o small-opt.safetensors --quantize int8 > /dev/null
+"$loopvla" build small-opt.safetensors -o small-rt --max-seq-len 256 > /dev/null
+
+# A saved input file for the tests that run the policy program directly (verify writes it).
+"$loopvla" verify bundled-opt.safetensors bundled-rt --random-inputs --seed 1 --seq-len 40 --save-inputs inputs.safetensors > /dev/null
+"$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
+echo "built bundled-rt, small-rt and alloc_check in $work"
