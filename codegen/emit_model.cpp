@@ -462,6 +462,7 @@ class ModelEmitter {
   }
 
   std::string policy_header() const;
+  std::string placeholder_macros() const;
   std::string model_source(const std::string& forward);
   std::string weights_struct() const;
   std::string bind_weights();
@@ -549,7 +550,8 @@ std::string ModelEmitter::policy_header() const {
   h << "#define POLICY_MAX_SEQ_LEN " << options_.max_seq_len << "  /* S bound */\n";
   h << "#define POLICY_MAX_ITERATIONS " << (loop_ != kNoValue ? attr_int(g_.node(loop_), "bound") : 0) << "  /* N: the loop's bound (0: no loop) */\n";
   h << "#define POLICY_IMAGE_TOKEN_ID " << attr_or("image_token_id", -1) << "  /* M-RoPE image placeholder id (-1: none) */\n";
-  h << "#define POLICY_SPATIAL_MERGE " << attr_or("spatial_merge_size", 1) << "\n\n";
+  h << "#define POLICY_SPATIAL_MERGE " << attr_or("spatial_merge_size", 1) << "\n";
+  h << placeholder_macros() << "\n";
   h << "typedef struct policy_handle policy_handle;\n\n";
   h << "/* One control step's inputs; S = seq_len. */\ntypedef struct policy_inputs {\n  int64_t seq_len;\n";
   for (ValueId id : inputs_) {
@@ -582,6 +584,26 @@ std::string ModelEmitter::policy_header() const {
        "int policy_output_count(void);\npolicy_tensor policy_output(const policy_outputs* outputs, int index);\n\n"
        "#ifdef __cplusplus\n}\n#endif\n\n#endif\n";
   return h.str();
+}
+
+// What a caller needs to lay out a prompt: the placeholder ids and counts the placement ops look
+// for, and the action chunk's shape.
+std::string ModelEmitter::placeholder_macros() const {
+  std::ostringstream out;
+  for (ValueId id : g_.top()) {
+    const Node& n = g_.node(id);
+    if (n.kind != OpKind::kTokenPositions) continue;
+    const char* role = n.name == "place.action_positions" ? "ACTION" : n.name == "place.sufficiency_positions" ? "SUFFICIENCY" : nullptr;
+    if (role == nullptr) continue;
+    out << "#define POLICY_" << role << "_TOKEN_ID " << attr_ints(n, "token_ids").front() << "  /* placeholder id in input_ids */\n";
+    out << "#define POLICY_" << role << "_TOKENS " << attr_int(n, "count") << "  /* placeholders the prompt must hold */\n";
+  }
+  for (const auto& [name, id] : g_.outputs()) {
+    if (name != "action" || g_.node(id).type.dims.size() != 2) continue;
+    out << "#define POLICY_CHUNK " << g_.node(id).type.dims[0] << "  /* action chunk: steps */\n";
+    out << "#define POLICY_ACTION_DIM " << g_.node(id).type.dims[1] << "  /* action chunk: degrees of freedom */\n";
+  }
+  return out.str();
 }
 
 std::string ModelEmitter::weights_struct() const {

@@ -1,30 +1,55 @@
 #!/usr/bin/env bash
-# The main job on the bundled example model: installs what is missing, builds loopvla, synthesizes
-# the example checkpoint (seeded: every machine gets the same bytes), inspects it, converts it to a
-# LoopVLA loop model and runs one control step under each halting recipe.
+# The main job on the bundled example model, end to end: installs what is missing, builds loopvla,
+# then import (synthesize + inspect) -> convert -> optimize -> codegen -> build -> run -> verify,
+# and runs the generated runtime in the example control loop. Prints a short summary at the end.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh"
 BUILD_DIR="$root/build-demo" bash "$root/scripts/build.sh" -DLOOPVLA_TESTS=OFF -DLOOPVLA_BENCH=OFF
 loopvla="$root/build-demo/cli/loopvla"
 work="$root/build-demo/demo"
-mkdir -p "$work"
+rm -rf "$work" && mkdir -p "$work"
 
-echo "== 1. synthesize the example model (Qwen3-VL decoder layout, tiny shapes, 4 layers)"
+echo "== 1. import: synthesize the example model (Qwen3-VL decoder layout, tiny shapes, 4 layers; seeded, so every machine gets the same bytes) and inspect it, reading every value"
 "$loopvla" synth --preset tiny --arch qwen3-vl --dtype bf16 --seed 7 -o "$work/example-hf"
-echo "== 2. inspect it, reading every value"
 "$loopvla" inspect "$work/example-hf" --check-values
 
-echo "== 3. convert: 1 anchor layer + 2 shared layers x 4 iterations, OFT action head, cross-attention sufficiency head"
+echo "== 2. convert: 1 anchor layer + 2 shared layers x 4 iterations, OFT action head, cross-attention sufficiency head"
 "$loopvla" convert "$work/example-hf" -o "$work/example-loop.safetensors" \
   --anchor-layers 1 --loop-layers 2 --iterations 4 --action-tokens 8 --chunk 8 --action-dim 7 \
   --sufficiency-tokens 3 --sufficiency-head cross_attention --seed 7
 "$loopvla" inspect "$work/example-loop.safetensors" --seq-len 64 | head -6
 
-echo "== 4. one control step per recipe (prompt of 40 tokens, then 8 action and 3 sufficiency placeholders: ids 254, 255)"
-tokens="$(seq -s, 1 40),$(printf '254,%.0s' $(seq 8))$(printf '255,%.0s' $(seq 2))255"
+echo "== 3. optimize: fusion, constant folding, CSE, DCE, memory plan"
+"$loopvla" optimize "$work/example-loop.safetensors" -o "$work/example-opt.safetensors"
+
+echo "== 4. codegen + build: specialized C++ runtime, packed weights, libpolicy.a and the policy program"
+"$loopvla" build "$work/example-opt.safetensors" -o "$work/example-runtime"
+
+echo "== 5. verify: the optimized model against the loop model, then the generated binary against the interpreter at atol 0, per recipe"
+"$loopvla" verify "$work/example-loop.safetensors" "$work/example-opt.safetensors" --random-inputs --seed 3 --atol 1e-6 --rtol 1e-6 | tail -1
+verified=0
+for recipe in fixed:1 fixed:4 optimal adaptive:0.68 adaptive:0.95; do
+  "$loopvla" verify "$work/example-opt.safetensors" "$work/example-runtime" --random-inputs --seed 2 --seq-len 40 --recipe "$recipe" \
+    --atol 0 --rtol 0 --save-inputs "$work/step-inputs.safetensors" > "$work/verify-$recipe.txt"
+  echo "   $recipe: $(tail -1 "$work/verify-$recipe.txt")"
+  verified=$((verified + 1))
+done
+
+echo "== 6. run: one control step per recipe on the interpreter, then the generated binary with its halting trace"
 for recipe in fixed:2 optimal adaptive:0.68 adaptive:0.95; do
   echo "-- recipe $recipe"
-  "$loopvla" run "$work/example-loop.safetensors" --tokens "$tokens" --recipe "$recipe" -o "$work/step-$recipe.safetensors"
+  "$loopvla" run "$work/example-opt.safetensors" --inputs "$work/step-inputs.safetensors" --recipe "$recipe" -o "$work/step-$recipe.safetensors"
 done
-echo "== done: outputs hold actions [iterations, 8, 7], halting_s, halting_p, remaining, selected_iteration, action, iterations_run"
+"$work/example-runtime/build/policy" --inputs "$work/step-inputs.safetensors" -o "$work/policy-step.safetensors" --trace
+
+echo "== 7. the generated runtime in a fixed-rate control loop (examples/control_loop)"
+cmake -S "$root/examples/control_loop" -B "$work/control-loop-build" -DPOLICY_DIR="$work/example-runtime" > "$work/control-loop-build.log" 2>&1
+cmake --build "$work/control-loop-build" -j >> "$work/control-loop-build.log" 2>&1
+"$work/control-loop-build/control_loop" "$work/example-runtime/weights.bin" "$root/examples/control_loop/observations.txt" --hz 10
+
+binary=$(stat -c %s "$work/example-runtime/build/policy")
+echo "== summary"
+echo "   model: $(du -sh "$work/example-hf" | cut -f1) HF checkpoint -> $(du -h "$work/example-loop.safetensors" | cut -f1) loop form -> $(du -h "$work/example-opt.safetensors" | cut -f1) optimized -> $(du -h "$work/example-runtime/weights.bin" | cut -f1) packed weights"
+echo "   runtime: $work/example-runtime (policy binary $binary bytes, libpolicy.a, policy.h)"
+echo "   generated binary vs interpreter: bit-identical under $verified recipes (verify --atol 0)"

@@ -21,6 +21,12 @@ extern "C" {
 #define POLICY_MAX_ITERATIONS 4  /* N: the loop's bound (0: no loop) */
 #define POLICY_IMAGE_TOKEN_ID 253  /* M-RoPE image placeholder id (-1: none) */
 #define POLICY_SPATIAL_MERGE 2
+#define POLICY_ACTION_TOKEN_ID 254  /* placeholder id in input_ids */
+#define POLICY_ACTION_TOKENS 8  /* placeholders the prompt must hold */
+#define POLICY_SUFFICIENCY_TOKEN_ID 255  /* placeholder id in input_ids */
+#define POLICY_SUFFICIENCY_TOKENS 3  /* placeholders the prompt must hold */
+#define POLICY_CHUNK 8  /* action chunk: steps */
+#define POLICY_ACTION_DIM 7  /* action chunk: degrees of freedom */
 
 typedef struct policy_handle policy_handle;
 

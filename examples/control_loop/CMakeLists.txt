@@ -1,0 +1,16 @@
+# Builds control_loop against a generated runtime project:
+#   cmake -S examples/control_loop -B BUILD -DPOLICY_DIR=/path/to/generated/project && cmake --build BUILD
+cmake_minimum_required(VERSION 3.16)
+project(control_loop CXX)
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+if(NOT POLICY_DIR)
+  message(FATAL_ERROR "set POLICY_DIR to a project written by `loopvla codegen`")
+endif()
+add_subdirectory(${POLICY_DIR} policy)
+add_executable(control_loop control_loop.cpp)
+target_compile_options(control_loop PRIVATE -Wall -Wextra -Werror)
+target_link_libraries(control_loop PRIVATE policy_library)
