@@ -149,9 +149,9 @@ class ModelEmitter {
   // ---- the forward pass
 
   // Declares the arena buffer of `id` and returns its name.
-  std::string declare(ValueId id, Code& c) {
+  std::string declare(ValueId id, Code& c, const std::string& fallback_name = "value") {
     const Node& n = g_.node(id);
-    const std::string name = unique(n.name);
+    const std::string name = unique(n.name.empty() ? fallback_name : n.name);
     const auto it = offset_.find(id);
     if (it == offset_.end()) throw std::logic_error("codegen: no arena offset for '" + n.name + "'");
     c.line(std::string(c_type(n.type.dtype)) + "* const " + name + " = " + (n.type.dtype == DType::kI64 ? "i64" : "f32") + "(arena, " +
@@ -221,6 +221,8 @@ class ModelEmitter {
         if (count(op[1]) == count(id)) return c.line("k::add(" + x(op[0]) + ", " + x(op[1]) + ", " + y + ", " + count(id) + ");");
         return c.line("k::add_repeated(" + x(op[0]) + ", " + count(id) + ", " + x(op[1]) + ", " + count(op[1]) + ", " + y + ");");
       }
+      case OpKind::kAddRmsNorm: return emit_add_rms_norm(id, c);
+      case OpKind::kFusedNorm: return;  // declared and written by its add_rms_norm
       case OpKind::kMul: return unary_or_binary(id, "k::mul", true, c);
       case OpKind::kRelu: return unary_or_binary(id, "k::relu", false, c);
       case OpKind::kSigmoid: return unary_or_binary(id, "k::sigmoid", false, c);
@@ -290,6 +292,25 @@ class ModelEmitter {
       default: break;
     }
     throw InputError("codegen: op " + std::string(op_kind_name(n.kind)) + " ('" + n.name + "') has no generated form");
+  }
+
+  // The residual sum and, when its companion fused_norm is used, the normalized rows in one pass.
+  void emit_add_rms_norm(ValueId id, Code& c) {
+    const Node& n = g_.node(id);
+    const auto& op = n.operands;
+    ValueId companion = kNoValue;
+    std::function<void(const std::vector<ValueId>&)> find = [&](const std::vector<ValueId>& block) {
+      for (ValueId other : block) {
+        if (g_.node(other).kind == OpKind::kFusedNorm && g_.node(other).operands[0] == id) companion = other;
+        if (g_.node(other).region) find(g_.node(other).region->nodes);
+      }
+    };
+    find(g_.top());
+    const std::string sum = declare(id, c);
+    if (companion == kNoValue) return c.line("k::add(" + x(op[0]) + ", " + x(op[1]) + ", " + sum + ", " + count(id) + ");");
+    const std::string norm = declare(companion, c);
+    c.line("k::add_rms_norm(" + x(op[0]) + ", " + x(op[1]) + ", " + rows(id) + ", " + last(id) + ", " + x(op[2]) + ", " + double_literal(attr_float(n, "eps")) +
+           ", " + sum + ", " + norm + ");");
   }
 
   std::string bytes(ValueId id) const { return count(id) + " * sizeof(" + c_type(g_.node(id).type.dtype) + ")"; }
@@ -374,7 +395,7 @@ class ModelEmitter {
       if (u.kind == OpKind::kLoopResult && u.operands[0] == id) results[attr_int(u, "index")] = declare(user, c);
     }
     for (size_t i = 0; i < carried; ++i) {
-      const std::string arg = declare(body.args[i], c);
+      const std::string arg = declare(body.args[i], c, "loop_state" + (carried > 1 ? std::to_string(i) : std::string()));  // h(n-1)
       c.line("std::memcpy(" + arg + ", " + x(n.operands[i]) + ", " + bytes(body.args[i]) + ");");
     }
     expr_[body.args[carried]] = "it";

@@ -41,6 +41,8 @@ enum class OpKind : uint8_t {
   kDequantize,        // (payload, scale) {format = int8 | int4, group} -> f32 weight [N,K]
   kLoopIndexEncoding, // (index[]) {dim, base} -> [dim]: sinusoidal PE of iteration n = index + 1
   kSelectRow,         // (stack[N,...], iteration[]) -> [...]: row iteration-1 (1-based)
+  kAddRmsNorm,        // (a, b, gamma[D]) {eps} -> a + b; with its fused_norm, rms_norm(a + b) in the same pass
+  kFusedNorm,         // (add_rms_norm) -> the normalized rows that add_rms_norm computed
   // Structure
   kLoop,       // region op: (initial carried values) {bound, carried [, recipe, halting_index]}: the body
                //   runs `bound` times, or until the halting recipe stops it (s = yield operand halting_index)
@@ -56,7 +58,7 @@ inline constexpr std::string_view kOpKindNames[] = {
     "add",            "mul",         "layer_norm",  "relu",        "sigmoid",     "silu",
     "gelu",           "gelu_tanh",   "reshape",     "rope",        "attention",   "token_positions",
     "token_types",    "gather_rows", "scatter_rows", "mean_rows",  "slice_rows",  "slice_cols", "gate_up_swiglu", "dequantize", "loop_index_encoding",
-    "select_row",     "loop",        "loop_result", "loop_halting", "yield"};
+    "select_row",     "add_rms_norm", "fused_norm", "loop",        "loop_result", "loop_halting", "yield"};
 static_assert(std::size(kOpKindNames) == static_cast<size_t>(OpKind::kCount),
               "kOpKindNames must name every OpKind");
 

@@ -264,6 +264,22 @@ Type infer_type(const Graph& g, const Node& node) {
       return x;
     }
     case OpKind::kLinear: return infer_linear(g, node);
+    case OpKind::kAddRmsNorm: {
+      expect_operands(node, 3, 3);
+      const Type& a = operand_type(g, node, 0);
+      const Type& gamma = operand_type(g, node, 2);
+      expect_f32(node, a, "first operand");
+      if (operand_type(g, node, 1) != a) fail(node, "operand types differ: " + type_to_string(a) + " vs " + type_to_string(operand_type(g, node, 1)));
+      expect_float(node, gamma, "gamma");
+      if (a.rank() < 1 || gamma.dims != std::vector<int64_t>{a.dims.back()}) fail(node, "gamma " + type_to_string(gamma) + " does not match " + type_to_string(a));
+      if (!(attr_float(node, "eps") > 0)) fail(node, "eps must be positive");
+      return a;
+    }
+    case OpKind::kFusedNorm: {
+      expect_operands(node, 1, 1);
+      if (g.node(node.operands[0]).kind != OpKind::kAddRmsNorm) fail(node, "operand must be an add_rms_norm");
+      return operand_type(g, node, 0);
+    }
     case OpKind::kAdd:
     case OpKind::kMul: {
       expect_operands(node, 2, 2);

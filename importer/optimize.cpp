@@ -36,7 +36,7 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
   nlohmann::json config = nlohmann::json::parse(header.metadata().at("loopvla.config"));
   std::vector<std::string> names;
   if (o.passes == "default") {
-    names = {"fuse_qkv", "fuse_gate_up", "fold_norm_gamma", "fold_constants", "cse", "dce"};
+    names = {"fuse_qkv", "fuse_gate_up", "fold_norm_gamma", "fuse_add_rms_norm", "fold_constants", "cse", "dce"};
   } else if (o.passes != "none") {
     std::stringstream in(o.passes);
     std::string item;

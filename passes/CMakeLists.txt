@@ -5,6 +5,7 @@ add_library(loopvla_passes
   fold_cse.cpp
   fold_constants.cpp
   fusion.cpp
+  fusion_norm.cpp
   quantize.cpp
   loop_spec.cpp
   loopvla_passes.cpp

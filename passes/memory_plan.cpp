@@ -68,6 +68,10 @@ class Planner {
         define(id, loop_start_[n.operands[0]]);
         continue;
       }
+      if (n.kind == OpKind::kFusedNorm) {  // written by its add_rms_norm
+        define(id, live_.at(n.operands[0]).first);
+        continue;
+      }
       for (ValueId op : n.operands) extend(op, g_.node(op).kind == OpKind::kLoop ? loop_end_[op] : at);
       if (materialized(n)) define(id, at);
     }

@@ -39,6 +39,7 @@ const std::vector<Pass>& registered_passes() {
       {"dce", eliminate_dead_code},
       {"fuse_qkv", fuse_qkv},
       {"fuse_gate_up", fuse_gate_up},
+      {"fuse_add_rms_norm", fuse_add_rms_norm},
       {"fold_norm_gamma", fold_norm_gamma},
       {"cse", eliminate_common_subexpressions},
       {"fold_constants", fold_constants},

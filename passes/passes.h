@@ -13,6 +13,10 @@ void eliminate_dead_code(Graph& graph);
 void fuse_qkv(Graph& graph);
 // silu(gate(x)) * up(x) -> gate_up_swiglu(x) with stacked weights.
 void fuse_gate_up(Graph& graph);
+// Residual add + RMSNorm into add_rms_norm + fused_norm (passes/fusion_norm.cpp). Legal when the
+// add has no broadcast and is f32, and the norm reads it with a constant gain.
+bool add_norm_fusion_legal(const Graph& graph, ValueId add, ValueId norm);
+void fuse_add_rms_norm(Graph& graph);
 
 // RMSNorm gains folded into the following linear weights where every user is such a linear.
 void fold_norm_gamma(Graph& graph);

@@ -35,6 +35,8 @@ void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWei
 void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, double eps, float* y);
 
 void add(const float* a, const float* b, float* y, int64_t n);
+// sum = a + b and y = rms_norm(sum) * gamma, row by row (the same arithmetic as add then rms_norm).
+void add_rms_norm(const float* a, const float* b, int64_t rows, int64_t dim, const float* gamma, double eps, float* sum, float* y);
 void mul(const float* a, const float* b, float* y, int64_t n);
 void silu(const float* x, float* y, int64_t n);
 void gelu(const float* x, float* y, int64_t n);       // x * Phi(x), erf form

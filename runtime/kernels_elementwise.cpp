@@ -17,6 +17,13 @@ void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, dou
   }
 }
 
+void add_rms_norm(const float* a, const float* b, int64_t rows, int64_t dim, const float* gamma, double eps, float* sum, float* y) {
+  for (int64_t r = 0; r < rows; ++r) {
+    add(a + r * dim, b + r * dim, sum + r * dim, dim);
+    rms_norm(sum + r * dim, 1, dim, gamma, eps, y + r * dim);
+  }
+}
+
 void layer_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, const float* beta, double eps, float* y) {
   for (int64_t r = 0; r < rows; ++r) {
     const float* xr = x + r * dim;

@@ -8,6 +8,7 @@
 #include "importer/model_loader.h"
 #include "importer/synth.h"
 #include "passes/pass_manager.h"
+#include "passes/memory_plan.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
 #include "runtime/interpreter/interpreter.h"
@@ -218,6 +219,52 @@ TEST(Passes, CseMergesIdenticalNodes) {
   for (ValueId id : g.top()) linears += g.node(id).kind == OpKind::kLinear;
   EXPECT_EQ(linears, 1);
   EXPECT_EQ(run_x(g), before);
+}
+
+// residual = x + y; normed = rms_norm(residual); out = normed + residual (both results used).
+// `bias_add` makes the first add a broadcast (not fusable).
+Graph residual_norm_graph(const std::vector<float>& gamma, const std::vector<float>& bias, bool bias_add) {
+  Graph g;
+  g.add_weight("gamma", WeightRef{DType::kF32, {4}, std::as_bytes(std::span(gamma)), nullptr});
+  g.add_weight("bias", WeightRef{DType::kF32, {4}, std::as_bytes(std::span(bias)), nullptr});
+  GraphBuilder b(g);
+  const ValueId x = b.input("x", {DType::kF32, {kSeqDim, 4}});
+  const ValueId residual = b.add(x, bias_add ? b.weight("bias") : b.rms_norm(x, b.weight("gamma"), 1e-5, "pre"), "residual");
+  const ValueId normed = b.rms_norm(residual, b.weight("gamma"), 1e-6, "norm");
+  g.outputs().emplace_back("y", b.add(normed, residual, "out"));
+  return g;
+}
+
+TEST(Passes, ResidualAddAndNormFuseOnlyWhereLegalAndStayBitIdentical) {
+  const std::vector<float> gamma = {1.1f, 0.93f, 1.07f, 0.99f}, bias = {0.1f, -0.2f, 0.3f, 0.0f};
+  Graph g = residual_norm_graph(gamma, bias, false);
+  const auto before = run_x(g);
+  ValueId add = kNoValue, norm = kNoValue;
+  for (ValueId id : g.top()) {
+    if (g.node(id).name == "residual") add = id;
+    if (g.node(id).name == "norm") norm = id;
+  }
+  EXPECT_TRUE(add_norm_fusion_legal(g, add, norm));
+  EXPECT_FALSE(add_norm_fusion_legal(g, norm, add)) << "operands swapped";
+  fuse_add_rms_norm(g);
+  verify_graph(g);
+  int fused = 0, companions = 0, norms = 0;
+  for (ValueId id : g.top()) {
+    fused += g.node(id).kind == OpKind::kAddRmsNorm;
+    companions += g.node(id).kind == OpKind::kFusedNorm;
+    norms += g.node(id).kind == OpKind::kRmsNorm;
+  }
+  EXPECT_EQ(fused, 1);
+  EXPECT_EQ(companions, 1);
+  EXPECT_EQ(norms, 1) << "only 'pre' is left: it reads the input, not an add";
+  EXPECT_EQ(run_x(g), before) << "the fused kernel runs the same arithmetic";
+  expect_round_trip(g);
+  const MemoryPlan plan = plan_memory(g, 8);  // the companion is written with its add: both live then
+  EXPECT_GT(plan.arena_bytes, 0);
+
+  Graph broadcast = residual_norm_graph(gamma, bias, true);
+  fuse_add_rms_norm(broadcast);
+  for (ValueId id : broadcast.top()) EXPECT_NE(broadcast.node(id).kind, OpKind::kAddRmsNorm) << "a broadcast add is not fused";
 }
 
 }  // namespace

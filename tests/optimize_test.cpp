@@ -140,7 +140,7 @@ TEST(Optimize, QuantizedModelsStayWithinTheirMeasuredBudgets) {
 TEST(Optimize, InspectReportsThePassesAndTheArena) {
   const auto r = test::run_cli("inspect " + models().int8);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("optimized      passes [\"fuse_qkv\",\"fuse_gate_up\",\"fold_norm_gamma\",\"fold_constants\",\"cse\",\"dce\",\"quantize:int8\"]"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("optimized      passes [\"fuse_qkv\",\"fuse_gate_up\",\"fold_norm_gamma\",\"fuse_add_rms_norm\",\"fold_constants\",\"cse\",\"dce\",\"quantize:int8\"]"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("bytes at 256 tokens (naive"), std::string::npos) << r.output;
 }
 

@@ -211,6 +211,19 @@ class Execution {
         return;
       }
       case OpKind::kAdd: return run_add(id);
+      case OpKind::kAddRmsNorm: {
+        HostTensor& sum = fresh(id);
+        HostTensor norm = sum;
+        const int64_t dim = sum.shape.back();
+        kernels::add_rms_norm(floats(n.operands[0]), floats(n.operands[1]), sum.element_count() / dim, dim, floats(n.operands[2]), attr_float(n, "eps"),
+                              sum.f32.data(), norm.f32.data());
+        fused_norms_[id] = std::move(norm);
+        return;
+      }
+      case OpKind::kFusedNorm: {
+        values_[static_cast<size_t>(id)] = std::move(fused_norms_.at(n.operands[0]));
+        return;
+      }
       case OpKind::kMul: return elementwise2(id, kernels::mul);
       case OpKind::kLayerNorm: {
         HostTensor& y = fresh(id);
@@ -467,6 +480,7 @@ class Execution {
   std::map<ValueId, std::map<std::string, HostTensor>> halting_results_;
   std::map<std::string, HostTensor> marks_;
   std::map<ValueId, std::vector<float>> packed_here_;
+  std::map<ValueId, HostTensor> fused_norms_;  // add_rms_norm's normalized output, until its fused_norm runs
   int64_t seq_ = 0;
 
  public:
