@@ -13,4 +13,4 @@ add_library(loopvla_importer
   tensor_store.cpp
   tensor_table.cpp
 )
-target_link_libraries(loopvla_importer PUBLIC loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime nlohmann_json::nlohmann_json)
+target_link_libraries(loopvla_importer PUBLIC loopvla_interpreter loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime nlohmann_json::nlohmann_json)

@@ -6,10 +6,11 @@ add_library(loopvla_passes
   fold_constants.cpp
   fusion.cpp
   fusion_norm.cpp
+  calibrate.cpp
   quantize.cpp
   loop_spec.cpp
   loopvla_passes.cpp
   memory_plan.cpp
   pass_manager.cpp
 )
-target_link_libraries(loopvla_passes PUBLIC loopvla_graph loopvla_runtime)
+target_link_libraries(loopvla_passes PUBLIC loopvla_graph loopvla_runtime PRIVATE Eigen3::Eigen Ceres::ceres)

@@ -28,12 +28,24 @@ void eliminate_common_subexpressions(Graph& graph);
 // Weight-only quantization of the decoder layers' linear weights (model.layers.*), embeddings and
 // heads kept in float unless their names match `include`. int8: symmetric per output channel;
 // int4: symmetric per group of `group` inputs. Weights matching `keep_f32` stay float.
+// Activations a quantized linear multiplies its weight by, gathered on a calibration set: rows of
+// the linear's input, [samples, in] row-major.
+struct Activations {
+  std::vector<float> rows;
+  int64_t samples = 0;
+};
+
 struct QuantizeOptions {
   std::string format = "none";  // none | int8 | int4
   int64_t group = 32;
   std::string keep_f32;          // substring; empty keeps nothing extra
   std::string include = "model.layers.";
+  // Weights (by name) with activations are calibrated (passes/calibrate.h), the rest rounded to
+  // nearest.
+  const std::map<std::string, Activations>* calibration = nullptr;
 };
+// The linears (and fused projections) quantize_weights would quantize.
+std::vector<ValueId> quantizable_linears(Graph& graph, const QuantizeOptions& options);
 void quantize_weights(Graph& graph, const QuantizeOptions& options);
 
 }  // namespace loopvla

@@ -12,6 +12,7 @@
 
 #include "graph/constants.h"
 #include "graph/type_rules.h"
+#include "passes/calibrate.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
 
@@ -32,38 +33,28 @@ ValueId quantize_one(Graph& g, ValueId w, const QuantizeOptions& o) {
   const std::vector<float> values = weight_as_f32(ref);
   ValueId payload, scale;
   Attributes attrs;
-  if (o.format == "int8") {
-    auto q = std::make_shared<std::vector<int8_t>>(values.size());
-    auto s = std::make_shared<std::vector<float>>(static_cast<size_t>(rows));
-    for (int64_t r = 0; r < rows; ++r) {
-      float top = 0;
-      for (int64_t c = 0; c < cols; ++c) top = std::max(top, std::abs(values[static_cast<size_t>(r * cols + c)]));
-      const float sc = top > 0 ? top / 127.0f : 1.0f;
-      (*s)[static_cast<size_t>(r)] = sc;
-      for (int64_t c = 0; c < cols; ++c) {
-        (*q)[static_cast<size_t>(r * cols + c)] = static_cast<int8_t>(std::clamp(std::lround(values[static_cast<size_t>(r * cols + c)] / sc), -127L, 127L));
-      }
-    }
-    payload = add_constant(g, name + ".q8", DType::kI8, ref.shape, q);
+  const bool int8 = o.format == "int8";
+  const int64_t group = int8 ? cols : o.group;  // int8: one scale per output row
+  if (!int8 && (cols % group != 0 || cols % 2 != 0)) {
+    throw InputError("int4:g" + std::to_string(group) + ": weight '" + name + "' has " + std::to_string(cols) + " inputs, not a multiple of the group");
+  }
+  const Activations* x = nullptr;
+  if (o.calibration != nullptr) {
+    const auto it = o.calibration->find(name);
+    if (it != o.calibration->end() && it->second.samples > 0) x = &it->second;
+  }
+  const int max_code = int8 ? 127 : 7;
+  const QuantCodes codes = x != nullptr ? calibrate_weight(values, rows, cols, group, max_code, x->rows, x->samples) : round_weight(values, rows, cols, group, max_code);
+  auto s = std::make_shared<std::vector<float>>(codes.scales);
+  if (int8) {
+    payload = add_constant(g, name + ".q8", DType::kI8, ref.shape, std::make_shared<std::vector<int8_t>>(codes.q));
     scale = add_constant(g, name + ".scale", DType::kF32, {rows}, s);
     attrs = {{"format", std::string("int8")}};
   } else {
-    const int64_t group = o.group;
-    if (cols % group != 0 || cols % 2 != 0) throw InputError("int4:g" + std::to_string(group) + ": weight '" + name + "' has " + std::to_string(cols) + " inputs, not a multiple of the group");
     auto q = std::make_shared<std::vector<uint8_t>>(static_cast<size_t>(rows * cols / 2), 0);
-    auto s = std::make_shared<std::vector<float>>(static_cast<size_t>(rows * cols / group));
-    for (int64_t r = 0; r < rows; ++r) {
-      for (int64_t g0 = 0; g0 < cols; g0 += group) {
-        float top = 0;
-        for (int64_t c = g0; c < g0 + group; ++c) top = std::max(top, std::abs(values[static_cast<size_t>(r * cols + c)]));
-        const float sc = top > 0 ? top / 7.0f : 1.0f;
-        (*s)[static_cast<size_t>(r * (cols / group) + g0 / group)] = sc;
-        for (int64_t c = g0; c < g0 + group; ++c) {
-          const long v = std::clamp(std::lround(values[static_cast<size_t>(r * cols + c)] / sc), -7L, 7L);
-          const uint8_t nibble = static_cast<uint8_t>(v & 0xf);
-          (*q)[static_cast<size_t>((r * cols + c) / 2)] |= (c % 2 == 0) ? nibble : static_cast<uint8_t>(nibble << 4);
-        }
-      }
+    for (int64_t i = 0; i < rows * cols; ++i) {
+      const uint8_t nibble = static_cast<uint8_t>(codes.q[static_cast<size_t>(i)] & 0xf);
+      (*q)[static_cast<size_t>(i / 2)] |= (i % 2 == 0) ? nibble : static_cast<uint8_t>(nibble << 4);
     }
     payload = add_constant(g, name + ".q4", DType::kU8, {rows, cols / 2}, q);
     scale = add_constant(g, name + ".scale", DType::kF32, {rows, cols / group}, s);
@@ -90,11 +81,7 @@ void for_each_node(Graph& g, std::vector<ValueId>& block, const std::function<vo
 
 }  // namespace
 
-void quantize_weights(Graph& g, const QuantizeOptions& o) {
-  if (o.format == "none") return;
-  if (o.format != "int8" && o.format != "int4") throw InputError("--quantize '" + o.format + "' is not none, int8 or int4:gG");
-  if (o.format == "int4" && o.group != 32 && o.group != 64 && o.group != 128) throw InputError("int4 group size must be 32, 64 or 128");
-  // Collect first: quantizing inserts nodes into the blocks being walked.
+std::vector<ValueId> quantizable_linears(Graph& g, const QuantizeOptions& o) {
   std::vector<ValueId> linears;
   for_each_node(g, g.top(), [&](ValueId id) {
     const Node& n = g.node(id);
@@ -103,6 +90,15 @@ void quantize_weights(Graph& g, const QuantizeOptions& o) {
     const bool selected = name.find(o.include) != std::string::npos || (name.find(".fused_weight") != std::string::npos && n.name.rfind("layers.", 0) == 0);
     if (selected && (o.keep_f32.empty() || name.find(o.keep_f32) == std::string::npos)) linears.push_back(id);
   });
+  return linears;
+}
+
+void quantize_weights(Graph& g, const QuantizeOptions& o) {
+  if (o.format == "none") return;
+  if (o.format != "int8" && o.format != "int4") throw InputError("--quantize '" + o.format + "' is not none, int8 or int4:gG");
+  if (o.format == "int4" && o.group != 32 && o.group != 64 && o.group != 128) throw InputError("int4 group size must be 32, 64 or 128");
+  // Collect first: quantizing inserts nodes into the blocks being walked.
+  const std::vector<ValueId> linears = quantizable_linears(g, o);
   std::map<ValueId, ValueId> replacement;  // weight node -> dequantize node
   for (ValueId id : linears) {
     const ValueId w = g.node(id).operands[1];

@@ -13,6 +13,8 @@
 #include "importer/model_loader.h"
 #include "importer/optimize.h"
 #include "importer/synth.h"
+#include "runtime/io/tensor_io.h"
+#include "passes/calibrate.h"
 #include "passes/memory_plan.h"
 #include "runtime/interpreter/interpreter.h"
 #include "runtime/random.h"
@@ -223,6 +225,139 @@ TEST(Optimize, FoldedConstantsAreBitIdentical) {
   r.recipe = "optimal";
   const auto a = Interpreter(plain).run(in, r), b = Interpreter(folded).run(in, r);
   for (const char* out : {"actions", "halting_s", "hidden_states"}) EXPECT_EQ(a.at(out).f32, b.at(out).f32) << out;
+}
+
+}  // namespace
+}  // namespace loopvla
+
+namespace loopvla {
+namespace {
+
+// ||X (W - Ŵ)^T|| / ||X W^T|| for codes/scales decoded as the file would be.
+double output_error(const std::vector<float>& w, const QuantCodes& c, int64_t rows, int64_t cols, int64_t group, const std::vector<float>& x, int64_t samples) {
+  double err = 0, ref = 0;
+  for (int64_t m = 0; m < samples; ++m) {
+    for (int64_t r = 0; r < rows; ++r) {
+      double exact = 0, approx = 0;
+      for (int64_t k = 0; k < cols; ++k) {
+        const double xv = x[static_cast<size_t>(m * cols + k)];
+        exact += xv * w[static_cast<size_t>(r * cols + k)];
+        approx += xv * c.q[static_cast<size_t>(r * cols + k)] * c.scales[static_cast<size_t>(r * (cols / group) + k / group)];
+      }
+      err += (exact - approx) * (exact - approx);
+      ref += exact * exact;
+    }
+  }
+  return std::sqrt(err / ref);
+}
+
+// Activations with structure (a low-rank part plus noise, as real layer inputs have): calibration
+// and held-out sets drawn separately.
+std::vector<float> structured_activations(int64_t samples, int64_t cols, const std::vector<float>& basis, int64_t rank, uint64_t seed) {
+  SplitMix64 rng(seed);
+  std::vector<float> x(static_cast<size_t>(samples * cols));
+  for (int64_t m = 0; m < samples; ++m) {
+    std::vector<float> z(static_cast<size_t>(rank));
+    for (float& v : z) v = rng.uniform_pm1();
+    for (int64_t k = 0; k < cols; ++k) {
+      float v = 0.3f * rng.uniform_pm1();
+      for (int64_t j = 0; j < rank; ++j) v += z[static_cast<size_t>(j)] * basis[static_cast<size_t>(j * cols + k)];
+      x[static_cast<size_t>(m * cols + k)] = v;
+    }
+  }
+  return x;
+}
+
+double relative_l2(const HostTensor& a, const HostTensor& b) {
+  double err = 0, ref = 0;
+  for (size_t i = 0; i < a.f32.size(); ++i) {
+    err += (static_cast<double>(a.f32[i]) - b.f32[i]) * (static_cast<double>(a.f32[i]) - b.f32[i]);
+    ref += static_cast<double>(a.f32[i]) * a.f32[i];
+  }
+  return std::sqrt(err / ref);
+}
+
+// Issue 6's budget: int4 calibrated vs round-to-nearest at the same group size, relative L2 error
+// of the final hidden states on held-out inputs (not the calibration prompts), small synth loop
+// model (2 + 3 x 6). Calibration: 128 random prompts of the same layout. Measured: 28% lower on
+// average (per held-out input 23-37%); the error grows over the loop iterations for both.
+// 128 random prompts laid out like inputs_for's (48 text tokens, 8 action, 3 sufficiency
+// placeholders), from another seed than the held-out inputs.
+std::string write_calibration_set(const test::ScratchDir& dir) {
+  SplitMix64 rng(100);
+  std::vector<int64_t> prompts;
+  for (int sample = 0; sample < 128; ++sample) {
+    for (int i = 0; i < 48; ++i) prompts.push_back(static_cast<int64_t>(rng.next() % 1000));
+    prompts.insert(prompts.end(), 8, 1022);
+    prompts.insert(prompts.end(), 3, 1023);
+  }
+  write_tensor_file(dir.file("calibration.safetensors"), {{"input_ids", HostTensor::ints({128, 59}, prompts)}});
+  return dir.file("calibration.safetensors");
+}
+
+TEST(CalibratedInt4, LowersTheFinalHiddenStateErrorOfTheSmallLoopModel) {
+  test::ScratchDir dir;
+  const std::string calibration = write_calibration_set(dir);
+  OptimizeOptions o;
+  parse_quantize_flag("int4:g32", o.quantize);
+  o.calibration = calibration;
+  optimize_model(models().plain, dir.file("calibrated.safetensors"), o);
+  const Graph plain = load_graph(models().plain), rtn = load_graph(models().int4), calibrated = load_graph(dir.file("calibrated.safetensors"));
+  RunOptions run;
+  run.recipe = "optimal";
+  double sum_rtn = 0, sum_calibrated = 0;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    const auto ref = Interpreter(plain).run(inputs_for(plain, seed), run);
+    const double e_rtn = relative_l2(ref.at("hidden_states"), Interpreter(rtn).run(inputs_for(rtn, seed), run).at("hidden_states"));
+    const double e_cal = relative_l2(ref.at("hidden_states"), Interpreter(calibrated).run(inputs_for(calibrated, seed), run).at("hidden_states"));
+    std::printf("held-out input %llu: final hidden states relative error, round-to-nearest %.4f, calibrated %.4f\n", static_cast<unsigned long long>(seed), e_rtn, e_cal);
+    sum_rtn += e_rtn;
+    sum_calibrated += e_cal;
+  }
+  std::printf("mean: calibrated %.0f%% lower\n", 100 * (1 - sum_calibrated / sum_rtn));
+  EXPECT_LE(sum_calibrated, 0.8 * sum_rtn);
+}
+
+// Issue 6's int8 budget (action cosine >= 0.9999 against float on seeded random inputs; same
+// selected iteration where the float model's two largest p differ by > 1e-3), met by calibrated
+// int8 (round-to-nearest reaches 0.99988: see QuantizedModelsStayWithinTheirMeasuredBudgets).
+TEST(CalibratedInt8, MeetsTheActionCosineBudget) {
+  test::ScratchDir dir;
+  OptimizeOptions o;
+  parse_quantize_flag("int8", o.quantize);
+  o.calibration = write_calibration_set(dir);
+  optimize_model(models().plain, dir.file("int8-calibrated.safetensors"), o);
+  const Graph plain = load_graph(models().plain), int8 = load_graph(dir.file("int8-calibrated.safetensors"));
+  RunOptions run;
+  run.recipe = "optimal";
+  double worst = 1;
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    const auto ref = Interpreter(plain).run(inputs_for(plain, seed), run);
+    const auto q8 = Interpreter(int8).run(inputs_for(int8, seed), run);
+    worst = std::min(worst, cosine(ref.at("action"), q8.at("action")));
+    std::vector<float> p = ref.at("halting_p").f32;
+    std::sort(p.rbegin(), p.rend());
+    if (p.size() < 2 || p[0] - p[1] > 1e-3f) {
+      EXPECT_EQ(ref.at("selected_iteration").i64, q8.at("selected_iteration").i64) << seed;
+    }
+  }
+  std::printf("calibrated int8: worst action cosine %.6f\n", worst);
+  EXPECT_GE(worst, 0.9999);
+}
+
+TEST(CalibratedInt4, LowersHeldOutOutputErrorOnStructuredActivations) {
+  const int64_t rows = 96, cols = 128, group = 32, rank = 12;
+  SplitMix64 rng(5);
+  std::vector<float> w(static_cast<size_t>(rows * cols)), basis(static_cast<size_t>(rank * cols));
+  for (float& v : w) v = 0.05f * rng.uniform_pm1();
+  for (float& v : basis) v = rng.uniform_pm1();
+  const auto calibration = structured_activations(512, cols, basis, rank, 11), held_out = structured_activations(512, cols, basis, rank, 12);
+  const QuantCodes rtn = round_weight(w, rows, cols, group, 7);
+  const QuantCodes calibrated = calibrate_weight(w, rows, cols, group, 7, calibration, 512);
+  for (int8_t q : calibrated.q) ASSERT_TRUE(q >= -7 && q <= 7);
+  const double e_rtn = output_error(w, rtn, rows, cols, group, held_out, 512), e_cal = output_error(w, calibrated, rows, cols, group, held_out, 512);
+  std::printf("held-out output error: round-to-nearest %.4f, calibrated %.4f (%.0f%% lower)\n", e_rtn, e_cal, 100 * (1 - e_cal / e_rtn));
+  EXPECT_LT(e_cal, 0.8 * e_rtn);
 }
 
 }  // namespace

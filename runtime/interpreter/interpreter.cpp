@@ -179,6 +179,10 @@ class Execution {
       const Node& n = g_.node(id);
       if (n.kind == OpKind::kYield) return;  // the caller reads the yielded values
       execute(id);
+      if (options_.capture.count(id)) {
+        const HostTensor& t = value(id);
+        captured_[id].insert(captured_[id].end(), t.f32.begin(), t.f32.end());
+      }
       if (options_.mark_all && n.attrs.count("mark")) {
         const std::string label = attr_string(n, "mark") + mark_suffix;
         marks_[label] = value(id);
@@ -485,6 +489,7 @@ class Execution {
 
  public:
   std::vector<std::string> mark_order_;
+  std::map<ValueId, std::vector<float>> captured_;
 };
 
 std::map<std::string, HostTensor> Interpreter::run(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const {
@@ -496,6 +501,7 @@ Interpreter::Traced Interpreter::run_traced(const std::map<std::string, HostTens
   Traced traced;
   traced.outputs = execution.run(inputs);
   traced.mark_order = std::move(execution.mark_order_);
+  traced.captured = std::move(execution.captured_);
   return traced;
 }
 

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,7 @@ struct RunOptions {
   kernels::Mode mode = kernels::Mode::kFast;
   bool mark_all = false;  // also return every value marked for bisection, under its mark label
   std::string recipe;     // overrides every halting loop's recipe when not empty
+  std::set<ValueId> capture;  // values whose rows to collect every time they are computed (calibration)
 };
 
 class Interpreter {
@@ -31,6 +33,7 @@ class Interpreter {
   struct Traced {
     std::map<std::string, HostTensor> outputs;
     std::vector<std::string> mark_order;
+    std::map<ValueId, std::vector<float>> captured;  // RunOptions::capture: rows of every execution, in order
   };
   Traced run_traced(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const;
 
