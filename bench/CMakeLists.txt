@@ -10,5 +10,6 @@ target_link_libraries(bench_optimize PRIVATE loopvla_importer loopvla_interprete
 add_executable(bench_gemm bench_gemm.cpp)
 target_link_libraries(bench_gemm PRIVATE loopvla_runtime Eigen3::Eigen)
 if(LOOPVLA_NATIVE_KERNELS AND LOOPVLA_HAS_MARCH_NATIVE)
-  target_compile_options(bench_gemm PRIVATE -march=native -Wno-maybe-uninitialized)
+  # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them.
+  target_compile_options(bench_gemm PRIVATE -march=native $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 endif()
