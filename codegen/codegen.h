@@ -45,4 +45,9 @@ bool is_generated_project(const std::string& dir);
 // The built policy program of a generated project, or "" when it has not been built.
 std::string built_policy_program(const std::string& dir);
 
+// The shell command that runs `program` on an inputs file, writing outputs (and, when not empty,
+// with a recipe), its stdout and stderr going to `log`.
+std::string policy_command(const std::string& program, const std::string& inputs, const std::string& outputs, const std::string& recipe,
+                           const std::string& log);
+
 }  // namespace loopvla::codegen

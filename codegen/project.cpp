@@ -87,6 +87,13 @@ std::string built_policy_program(const std::string& dir) {
   return fs::exists(program) ? program.string() : "";
 }
 
+std::string policy_command(const std::string& program, const std::string& inputs, const std::string& outputs, const std::string& recipe,
+                           const std::string& log) {
+  std::string command = shell_quote(program) + " --inputs " + shell_quote(inputs) + " -o " + shell_quote(outputs);
+  if (!recipe.empty()) command += " --recipe " + shell_quote(recipe);
+  return command + " > " + shell_quote(log) + " 2>&1";
+}
+
 CodegenReport generate_project(const Graph& graph, const std::string& dir, const CodegenOptions& options) {
   CodegenReport report;
   report.max_seq_len = options.max_seq_len > 0 ? options.max_seq_len : std::min(graph.seq_bound(), kDefaultMaxSeqLen);

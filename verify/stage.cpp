@@ -16,12 +16,6 @@ namespace loopvla {
 namespace fs = std::filesystem;
 namespace {
 
-std::string shell_quote(const std::string& s) {
-  std::string out = "'";
-  for (char ch : s) out += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
-  return out + "'";
-}
-
 // A scratch directory removed when the run ends.
 struct TempDir {
   fs::path path = fs::temp_directory_path() / ("loopvla-verify-runtime-" + std::to_string(getpid()));
@@ -52,9 +46,7 @@ Interpreter::Traced Stage::run(std::map<std::string, HostTensor> inputs, const R
   const std::string in = (temp.path / "inputs.safetensors").string(), out = (temp.path / "outputs.safetensors").string();
   const std::string log = (temp.path / "policy.log").string();
   write_tensor_file(in, inputs);
-  std::string command = shell_quote(program_) + " --inputs " + shell_quote(in) + " -o " + shell_quote(out);
-  if (!options.recipe.empty()) command += " --recipe " + shell_quote(options.recipe);
-  command += " > " + shell_quote(log) + " 2>&1";
+  const std::string command = codegen::policy_command(program_, in, out, options.recipe, log);
   if (std::system(command.c_str()) != 0) {
     std::ifstream text(log);
     std::stringstream said;
