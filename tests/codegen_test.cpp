@@ -113,14 +113,14 @@ TEST(Codegen, PolicyRefusesBadWeightsFiles) {
   const auto flipped = policy_with_weights([](std::vector<uint8_t>& b) { b[b.size() / 2] ^= 0x40; });
   EXPECT_EQ(flipped.exit_code, 2) << flipped.output;
   EXPECT_NE(flipped.output.find("checksum mismatch"), std::string::npos) << flipped.output;
-  const auto truncated = policy_with_weights([](std::vector<uint8_t>& b) { b.resize(b.size() - 100); });
+  const auto truncated = policy_with_weights([](std::vector<uint8_t>& b) { b.erase(b.end() - 100, b.end()); });
   EXPECT_EQ(truncated.exit_code, 2);
   EXPECT_NE(truncated.output.find("truncated"), std::string::npos) << truncated.output;
   const auto magic = policy_with_weights([](std::vector<uint8_t>& b) { b[0] = 'X'; });
   EXPECT_NE(magic.output.find("bad magic"), std::string::npos) << magic.output;
   const auto version = policy_with_weights([](std::vector<uint8_t>& b) { b[8] = 9; });
   EXPECT_NE(version.output.find("format version 9"), std::string::npos) << version.output;
-  const auto header = policy_with_weights([](std::vector<uint8_t>& b) { b.resize(10); });
+  const auto header = policy_with_weights([](std::vector<uint8_t>& b) { b.erase(b.begin() + 10, b.end()); });
   EXPECT_NE(header.output.find("shorter than its 64-byte header"), std::string::npos) << header.output;
   const auto other = run_command(work("bundled-rt/build/policy") + " --weights " + work("small-rt/weights.bin") + " --inputs " +
                                  work("inputs.safetensors") + " -o /dev/null");
