@@ -40,7 +40,7 @@ set_tests_properties(Reference.LoopVlaMatchesPyTorch PROPERTIES TIMEOUT 600)
 # Generated runtimes: built once by a fixture (tests/codegen/build_projects.sh), then checked.
 set(LOOPVLA_CODEGEN_WORK ${CMAKE_CURRENT_BINARY_DIR}/codegen-work)
 add_test(NAME Codegen.BuildProjects
-  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/codegen/build_projects.sh $<TARGET_FILE:loopvla> ${CMAKE_CXX_COMPILER} ${LOOPVLA_CODEGEN_WORK})
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/codegen/build_projects.sh $<TARGET_FILE:loopvla> ${CMAKE_CXX_COMPILER} ${LOOPVLA_CODEGEN_WORK} ${CMAKE_CURRENT_SOURCE_DIR}/data)
 set_tests_properties(Codegen.BuildProjects PROPERTIES TIMEOUT 900 FIXTURES_SETUP codegen_projects)
 add_executable(codegen_test codegen_test.cpp)
 target_link_libraries(codegen_test PRIVATE loopvla_test_util GTest::gtest_main)

@@ -71,6 +71,13 @@ TEST(Codegen, RealisticProportionsRuntimeIsBitIdenticalToTheInterpreter) {
   for (const char* recipe : {"fixed:3", "optimal", "adaptive:0.68"}) expect_bit_identical(work("small-opt.safetensors"), work("small-rt"), recipe, 200, seed++);
 }
 
+TEST(Codegen, PlainDecoderRuntimeIsBitIdenticalToTheInterpreter) {
+  const auto r = run_cli("verify " + test::data_path("hf-tiny/qwen2") + " " + work("qwen2-rt") + " --random-inputs --seed 3 --seq-len 12 --atol 0 --rtol 0");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("ok   logits"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ok   hidden_states"), std::string::npos) << r.output;
+}
+
 TEST(Codegen, StepDoesNotAllocate) {
   const auto r = run_command(work("alloc_check") + " " + work("bundled-rt/weights.bin") + " 254 255");
   EXPECT_EQ(r.exit_code, 0) << r.output;

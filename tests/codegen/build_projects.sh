@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # CTest fixture for tests/codegen_test.cpp: builds the generated runtimes once for all its tests.
-#   build_projects.sh LOOPVLA CXX WORK
+#   build_projects.sh LOOPVLA CXX WORK TEST_DATA
 # WORK/bundled-*: the bundled example model (scripts/demo.sh's: tiny Qwen3-VL synth, 1 + 2x4,
 #   cross-attention sufficiency head), optimized with the default passes, built.
 # WORK/small-*:   a loop model with realistic proportions (the `small` synth: hidden 256, 8 layers,
 #   GQA 8:2, head_dim 64), 2 anchors + 3 shared x 4, MLP sufficiency head, int8 weights, built.
+# WORK/qwen2-rt:   the plain decoder of the tests/data/hf-tiny/qwen2 fixture (hidden states, logits).
 # WORK/inputs.safetensors: random inputs for the bundled model.
 # WORK/alloc_check: tests/codegen/alloc_check.cpp linked against the bundled libpolicy.a.
 set -euo pipefail
-loopvla="$1"; cxx="$2"; work="$3"
+loopvla="$1"; cxx="$2"; work="$3"; data="$4"
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 rm -rf "$work" && mkdir -p "$work" && cd "$work"
 
@@ -23,6 +24,8 @@ rm -rf "$work" && mkdir -p "$work" && cd "$work"
   --chunk 8 --action-dim 7 --sufficiency-tokens 3 --sufficiency-head mlp --mask structured --action-bidirectional --seed 11 > /dev/null
 "$loopvla" optimize small-loop.safetensors -o small-opt.safetensors --quantize int8 > /dev/null
 "$loopvla" build small-opt.safetensors -o small-rt --max-seq-len 256 > /dev/null
+
+"$loopvla" build "$data/hf-tiny/qwen2" -o qwen2-rt > /dev/null
 
 # A saved input file for the tests that run the policy program directly (verify writes it).
 "$loopvla" verify bundled-opt.safetensors bundled-rt --random-inputs --seed 1 --seq-len 40 --save-inputs inputs.safetensors > /dev/null
