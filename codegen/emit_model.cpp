@@ -373,7 +373,7 @@ class ModelEmitter {
       mask = "{k::MaskKind::kStructured, " + x(op[3]) + ", " + (attr_int(n, "action_bidirectional") != 0 ? "true" : "false") + "}";
     }
     const int64_t kv_bound = g_.node(op[1]).type.dims[0] == kSeqDim ? options_.max_seq_len : g_.node(op[1]).type.dims[0];
-    note_scratch(kernels::attention_scratch_floats(kv_bound));
+    note_scratch(kernels::attention_scratch_floats(kv_bound, g_.node(op[0]).type.dims[2]));
     const std::string y = declare(id, c);
     c.line("k::attention(kFast, " + x(op[0]) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + dim(op[0], 0) + ", " + dim(op[1], 0) + ", " + dim(op[0], 1) +
            ", " + dim(op[1], 1) + ", " + dim(op[0], 2) + ", " + last(id) + ", " + float_literal(static_cast<float>(attr_float(n, "scale"))) + ",");

@@ -1,4 +1,4 @@
-// Fast kernels: a register-tiled GEMM and a row-at-a-time attention, written with GCC/Clang vector
+// Fast kernels: a register-tiled GEMM and an attention over transposed keys, written with GCC/Clang vector
 // extensions so the compiler maps them onto the ISA this file is built for (AVX-512, AVX2/FMA or
 // SSE). They never allocate: generated runtimes call them inside a step that must not touch the
 // heap, and the interpreter calls the very same functions, which is what makes the two
@@ -78,23 +78,82 @@ void panel_block(const float* x, int64_t rows, int64_t in, const float* panels, 
   if (r < rows) tail_rows<P>(static_cast<int>(rows - r), x + r * in, in, panels, out_left, bias, y + r * out, out);
 }
 
-// Pairwise lane sum in a fixed order.
-inline float lane_sum(Vec v) {
-  float lanes[kLanes];
-  std::memcpy(lanes, &v, sizeof lanes);
-  for (int width = kLanes / 2; width > 0; width /= 2) {
-    for (int i = 0; i < width; ++i) lanes[i] += lanes[i + width];
+// scores[j] = sum over d of q[d] kt[d, j] (kt: keys transposed, [head_dim, kv_len]), blocks of
+// 4 vectors of keys accumulated in registers.
+void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t head_dim, float* scores) {
+  int64_t j = 0;
+  for (; j + 4 * kLanes <= kv_len; j += 4 * kLanes) {
+    Vec acc[4] = {};
+    for (int64_t d = 0; d < head_dim; ++d) {
+      const float qd = q[d];
+      for (int b = 0; b < 4; ++b) acc[b] += qd * load(kt + d * kv_len + j + b * kLanes);
+    }
+    std::memcpy(scores + j, acc, sizeof acc);
   }
-  return lanes[0];
+  for (; j < kv_len; ++j) {
+    float sum = 0;
+    for (int64_t d = 0; d < head_dim; ++d) sum += q[d] * kt[d * kv_len + j];
+    scores[j] = sum;
+  }
 }
 
-inline float dot(const float* a, const float* b, int64_t n) {
-  Vec acc = {};
-  int64_t i = 0;
-  for (; i + kLanes <= n; i += kLanes) acc += load(a + i) * load(b + i);
-  float sum = lane_sum(acc);
-  for (; i < n; ++i) sum += a[i] * b[i];
-  return sum;
+// e^x for x <= 0 (softmax after the max shift), branch-free so loops over it vectorize: x = n ln2 + r
+// with |r| <= ln2 / 2, e^r by a degree-6 polynomial (Taylor, within 2 float ulps on that range),
+// times 2^n built in the exponent bits. Below -87 the result is 0 (as e^x underflows anyway).
+inline float exp_approx(float x) {
+  x = std::max(x, -87.0f);
+  const float n = std::nearbyint(x * 1.44269504088896341f);
+  const float r = x - n * 0.693145751953125f - n * 1.428606765330187e-06f;  // ln2 in two parts
+  float p = 1.0f / 720.0f;
+  p = p * r + 1.0f / 120.0f;
+  p = p * r + 1.0f / 24.0f;
+  p = p * r + 1.0f / 6.0f;
+  p = p * r + 0.5f;
+  p = p * r + 1.0f;
+  p = p * r + 1.0f;
+  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
+// scores[j] *= scale where query t may see key j, else -inf (the mask's cases as plain loops, so
+// the common ones vectorize).
+void apply_mask(const AttentionMask& mask, int64_t t, int64_t kv_len, float scale, float* scores) {
+  constexpr float kMasked = -std::numeric_limits<float>::infinity();
+  if (mask.kind == MaskKind::kStructured) {
+    for (int64_t j = 0; j < kv_len; ++j) scores[j] = mask_allows(mask, t, j) ? scores[j] * scale : kMasked;
+    return;
+  }
+  const int64_t visible = mask.kind == MaskKind::kCausal ? std::min(kv_len, t + 1) : kv_len;
+  for (int64_t j = 0; j < visible; ++j) scores[j] *= scale;
+  for (int64_t j = visible; j < kv_len; ++j) scores[j] = kMasked;
+}
+
+// out[v_dim] = inv_total * sum over j of p[j] v[j * v_stride ..]: in registers when the row fits
+// eight vectors, keys with p = 0 (masked) skipped.
+void weighted_values(const float* p, const float* v, int64_t v_stride, int64_t kv_len, int64_t v_dim, float inv_total, float* out) {
+  constexpr int kMaxVecs = 8;
+  if (v_dim % kLanes == 0 && v_dim <= kMaxVecs * kLanes) {
+    const int64_t vecs = v_dim / kLanes;
+    Vec acc[kMaxVecs] = {};
+    for (int64_t j = 0; j < kv_len; ++j) {
+      if (p[j] == 0.0f) continue;
+      const float* vj = v + j * v_stride;
+      for (int64_t b = 0; b < vecs; ++b) acc[b] += p[j] * load(vj + b * kLanes);
+    }
+    for (int64_t b = 0; b < vecs; ++b) {
+      const Vec scaled = acc[b] * inv_total;
+      std::memcpy(out + b * kLanes, &scaled, sizeof scaled);
+    }
+    return;
+  }
+  std::fill(out, out + v_dim, 0.0f);
+  for (int64_t j = 0; j < kv_len; ++j) {
+    if (p[j] == 0.0f) continue;
+    for (int64_t d = 0; d < v_dim; ++d) out[d] += p[j] * v[j * v_stride + d];
+  }
+  for (int64_t d = 0; d < v_dim; ++d) out[d] *= inv_total;
 }
 
 }  // namespace
@@ -114,33 +173,33 @@ void linear_packed(const float* x, int64_t rows, int64_t in, const float* packed
   }
 }
 
+// Per kv head: its keys transposed once (kt[d, j]), so a query's scores are broadcast-multiply-adds
+// over contiguous key vectors (score_j = sequential sum over d of q_d k_jd); then a max-shifted
+// softmax and the value rows accumulated.
 void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
-               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scores) {
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch) {
   const int64_t group = q_heads / kv_heads;
-  for (int64_t t = 0; t < q_len; ++t) {
-    for (int64_t h = 0; h < q_heads; ++h) {
-      const int64_t kvh = h / group;
-      const float* qt = q + (t * q_heads + h) * head_dim;
-      float max_score = -std::numeric_limits<float>::infinity();
-      for (int64_t j = 0; j < kv_len; ++j) {
-        scores[j] = mask_allows(mask, t, j) ? dot(qt, k + (j * kv_heads + kvh) * head_dim, head_dim) * scale
-                                            : -std::numeric_limits<float>::infinity();
-        max_score = std::max(max_score, scores[j]);
+  float* const scores = scratch;
+  float* const kt = scratch + kv_len;
+  for (int64_t kvh = 0; kvh < kv_heads; ++kvh) {
+    for (int64_t j = 0; j < kv_len; ++j) {
+      const float* kj = k + (j * kv_heads + kvh) * head_dim;
+      for (int64_t d = 0; d < head_dim; ++d) kt[d * kv_len + j] = kj[d];
+    }
+    for (int64_t h = kvh * group; h < (kvh + 1) * group; ++h) {
+      for (int64_t t = 0; t < q_len; ++t) {
+        const float* qt = q + (t * q_heads + h) * head_dim;
+        key_scores(qt, kt, kv_len, head_dim, scores);
+        apply_mask(mask, t, kv_len, scale, scores);
+        float max_score = -std::numeric_limits<float>::infinity();
+        for (int64_t j = 0; j < kv_len; ++j) max_score = std::max(max_score, scores[j]);
+        float total = 0;
+        for (int64_t j = 0; j < kv_len; ++j) {
+          scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
+          total += scores[j];
+        }
+        weighted_values(scores, v + kvh * v_dim, kv_heads * v_dim, kv_len, v_dim, 1.0f / total, out + (t * q_heads + h) * v_dim);
       }
-      float total = 0;
-      for (int64_t j = 0; j < kv_len; ++j) {
-        scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : std::exp(scores[j] - max_score);
-        total += scores[j];
-      }
-      float* ot = out + (t * q_heads + h) * v_dim;
-      std::fill(ot, ot + v_dim, 0.0f);
-      for (int64_t j = 0; j < kv_len; ++j) {
-        if (scores[j] == 0.0f) continue;
-        const float* vj = v + (j * kv_heads + kvh) * v_dim;
-        for (int64_t d = 0; d < v_dim; ++d) ot[d] += scores[j] * vj[d];
-      }
-      const float inv_total = 1.0f / total;
-      for (int64_t d = 0; d < v_dim; ++d) ot[d] *= inv_total;
     }
   }
 }

@@ -133,7 +133,7 @@ TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
       const auto k = random_values(static_cast<size_t>(s.kv_len * s.kv_heads * s.dim), 5, 2.0f);
       const auto v = random_values(static_cast<size_t>(s.kv_len * s.kv_heads * s.dim), 6);
       std::vector<float> fast(static_cast<size_t>(s.q_len * s.q_heads * s.dim)), ref(fast.size());
-      std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(s.kv_len)));
+      std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(s.kv_len, s.dim)));
       const float scale = 1.0f / std::sqrt(static_cast<float>(s.dim));
       kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, fast.data(), scratch.data());
       kernels::attention(kernels::Mode::kReference, q.data(), k.data(), v.data(), s.q_len, s.kv_len, s.q_heads, s.kv_heads, s.dim, s.dim, scale, mask, ref.data(), nullptr);
@@ -144,7 +144,7 @@ TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
 
 TEST(Kernels, CausalAttentionFirstTokenSeesOnlyItself) {
   const std::vector<float> q = {1, 0, 5, 5}, k = {1, 0, 3, 3}, v = {7, 8, -1, -2};
-  std::vector<float> out(4), scratch(2);
+  std::vector<float> out(4), scratch(static_cast<size_t>(kernels::attention_scratch_floats(2, 2)));
   kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 2, 2, 1, 1, 2, 2, 1.0f, {kernels::MaskKind::kCausal, nullptr, false}, out.data(), scratch.data());
   EXPECT_FLOAT_EQ(out[0], 7.0f);
   EXPECT_FLOAT_EQ(out[1], 8.0f);

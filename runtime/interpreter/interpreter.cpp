@@ -335,7 +335,7 @@ class Execution {
       mask.token_types = value(n.operands[3]).i64.data();
       mask.action_bidirectional = attr_int(n, "action_bidirectional") != 0;
     }
-    std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(k[0])));
+    std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(k[0], q[2])));
     kernels::attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), q[0], k[0], q[1], k[1], q[2],
                        y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data(), scratch.data());
   }
