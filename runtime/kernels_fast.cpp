@@ -99,9 +99,10 @@ void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t head_di
 
 // e^x for x <= 0 (softmax after the max shift), branch-free so loops over it vectorize: x = n ln2 + r
 // with |r| <= ln2 / 2, e^r by a degree-6 polynomial (Taylor, within 2 float ulps on that range),
-// times 2^n built in the exponent bits. Below -87 the result is 0 (as e^x underflows anyway).
-inline float exp_approx(float x) {
-  x = std::max(x, -87.0f);
+// times 2^n built in the exponent bits. Below -87 the result is 2^-126 (e^x is below float's
+// normal range there); NaN stays NaN (an overflowed score must not turn into a weight).
+inline float exp_approx(float input) {
+  const float x = input > -87.0f ? input : -87.0f;  // NaN takes the clamp, then is restored below
   const float n = std::nearbyint(x * 1.44269504088896341f);
   const float r = x - n * 0.693145751953125f - n * 1.428606765330187e-06f;  // ln2 in two parts
   float p = 1.0f / 720.0f;
@@ -114,7 +115,7 @@ inline float exp_approx(float x) {
   const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
   float scale;
   std::memcpy(&scale, &bits, sizeof scale);
-  return p * scale;
+  return input == input ? p * scale : input;
 }
 
 // scores[j] *= scale where query t may see key j, else -inf (the mask's cases as plain loops, so

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "runtime/kernels.h"
@@ -140,6 +141,16 @@ TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
       EXPECT_LE(max_relative_to_scale(fast, ref), 2e-6) << s.q_len << " tokens, mask " << static_cast<int>(mask.kind);
     }
   }
+}
+
+// A score that overflowed (inf - inf = NaN) must surface as NaN, not as a plausible weight.
+TEST(Kernels, AttentionPropagatesNaN) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const std::vector<float> q = {nan, 0, 1, 0}, k = {1, 0, 1, 0}, v = {7, 8, -1, -2};
+  std::vector<float> out(4), scratch(static_cast<size_t>(kernels::attention_scratch_floats(2, 2)));
+  kernels::attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 2, 2, 1, 1, 2, 2, 1.0f, {kernels::MaskKind::kCausal, nullptr, false}, out.data(), scratch.data());
+  EXPECT_TRUE(std::isnan(out[0]));
+  EXPECT_FALSE(std::isnan(out[2])) << "the second query does not read the NaN";
 }
 
 TEST(Kernels, CausalAttentionFirstTokenSeesOnlyItself) {
