@@ -25,7 +25,6 @@ inline constexpr int64_t kDefaultMaxSeqLen = 1024;
 
 struct CodegenReport {
   int64_t max_seq_len = 0;
-  int64_t arena_bytes = 0;
   int64_t weights_bytes = 0;
   size_t files = 0;
 };

@@ -1,5 +1,6 @@
 #include "codegen/emit_model.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <functional>
 #include <set>
@@ -571,7 +572,8 @@ std::string ModelEmitter::policy_header() const {
   h << "#define POLICY_MAX_SEQ_LEN " << options_.max_seq_len << "  /* S bound */\n";
   h << "#define POLICY_MAX_ITERATIONS " << (loop_ != kNoValue ? attr_int(g_.node(loop_), "bound") : 0) << "  /* N: the loop's bound (0: no loop) */\n";
   h << "#define POLICY_IMAGE_TOKEN_ID " << attr_or("image_token_id", -1) << "  /* M-RoPE image placeholder id (-1: none) */\n";
-  h << "#define POLICY_SPATIAL_MERGE " << attr_or("spatial_merge_size", 1) << "\n";
+  // The same default as complete_inputs (importer/model_loader.cpp), so both compute the same ids.
+  h << "#define POLICY_SPATIAL_MERGE " << std::max<int64_t>(1, attr_or("spatial_merge_size", 2)) << "\n";
   h << placeholder_macros() << "\n";
   h << "typedef struct policy_handle policy_handle;\n\n";
   h << "/* One control step's inputs; S = seq_len. */\ntypedef struct policy_inputs {\n  int64_t seq_len;\n";

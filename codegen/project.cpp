@@ -122,7 +122,6 @@ CodegenReport generate_project(const Graph& graph, const std::string& dir, const
   }
   fs::remove_all(target);
   fs::rename(partial, target);
-  report.arena_bytes = 0;
   report.weights_bytes = static_cast<int64_t>(fs::file_size(target / "weights.bin"));
   report.files = 4 + embedded_runtime_files().size();
   return report;

@@ -54,31 +54,12 @@ Graph load_graph(const std::string& path, const LoadOptions& options) {
 void complete_inputs(const Graph& graph, std::map<std::string, HostTensor>& inputs) {
   const Node* positions = find_input(graph, "position_ids");
   if (positions == nullptr || inputs.count("position_ids")) return;
-  const auto ids = inputs.find("input_ids");
-  if (ids == inputs.end() || ids->second.dtype != DType::kI64 || ids->second.shape.size() != 1) {
-    throw InputError("input 'input_ids' must be given as a 1-D integer tensor");
-  }
-  const std::vector<int64_t>& tokens = ids->second.i64;
-  const int64_t seq = static_cast<int64_t>(tokens.size());
-  if (positions->type.dims.size() == 1) {
-    inputs["position_ids"] = HostTensor::ints({seq}, sequential_positions(seq));
-    return;
-  }
-  std::vector<ImageGrid> grids;
-  if (const auto g = inputs.find("image_grid_thw"); g != inputs.end()) {
-    if (g->second.dtype != DType::kI64 || g->second.shape.size() != 2 || g->second.shape[1] != 3) {
-      throw InputError("input 'image_grid_thw' must be an integer tensor [images, 3]");
-    }
-    for (int64_t r = 0; r < g->second.shape[0]; ++r) {
-      const int64_t* row = g->second.i64.data() + 3 * r;
-      grids.push_back({row[0], row[1], row[2]});
-    }
-  }
   const auto token_attr = graph.attrs().find("image_token_id");
   const int64_t image_token = token_attr == graph.attrs().end() ? -1 : std::get<int64_t>(token_attr->second);
   const auto merge_attr = graph.attrs().find("spatial_merge_size");
   const int64_t merge = merge_attr == graph.attrs().end() ? 2 : std::max<int64_t>(1, std::get<int64_t>(merge_attr->second));
-  inputs["position_ids"] = HostTensor::ints({3, seq}, mrope_positions(tokens, image_token, grids, merge));
+  HostTensor ids = position_ids_for(inputs, static_cast<int64_t>(positions->type.dims.size()), image_token, merge);
+  inputs["position_ids"] = std::move(ids);
 }
 
 }  // namespace loopvla

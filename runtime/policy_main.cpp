@@ -79,23 +79,8 @@ void complete_positions(std::map<std::string, HostTensor>& inputs) {
   for (int i = 0; i < policy_input_count(); ++i) {
     const policy_tensor spec = policy_input_spec(i);
     if (std::string(spec.name) != "position_ids" || inputs.count("position_ids")) continue;
-    const auto ids = inputs.find("input_ids");
-    if (ids == inputs.end() || ids->second.dtype != loopvla::DType::kI64 || ids->second.shape.size() != 1) {
-      throw InputError("input 'input_ids' must be given as a 1-D integer tensor");
-    }
-    const int64_t seq = ids->second.shape[0];
-    if (spec.rank == 1) {
-      inputs["position_ids"] = HostTensor::ints({seq}, loopvla::sequential_positions(seq));
-      continue;
-    }
-    std::vector<loopvla::ImageGrid> grids;
-    if (const auto g = inputs.find("image_grid_thw"); g != inputs.end()) {
-      if (g->second.dtype != loopvla::DType::kI64 || g->second.shape.size() != 2 || g->second.shape[1] != 3) {
-        throw InputError("input 'image_grid_thw' must be an integer tensor [images, 3]");
-      }
-      for (int64_t r = 0; r < g->second.shape[0]; ++r) grids.push_back({g->second.i64[3 * r], g->second.i64[3 * r + 1], g->second.i64[3 * r + 2]});
-    }
-    inputs["position_ids"] = HostTensor::ints({3, seq}, loopvla::mrope_positions(ids->second.i64, POLICY_IMAGE_TOKEN_ID, grids, POLICY_SPATIAL_MERGE));
+    HostTensor ids = loopvla::position_ids_for(inputs, spec.rank, POLICY_IMAGE_TOKEN_ID, POLICY_SPATIAL_MERGE);
+    inputs["position_ids"] = std::move(ids);  // computed first: it reads `inputs`
   }
 }
 

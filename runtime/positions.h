@@ -8,8 +8,12 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <span>
+#include <string>
 #include <vector>
+
+#include "runtime/host_tensor.h"
 
 namespace loopvla {
 
@@ -25,5 +29,11 @@ std::vector<int64_t> sequential_positions(int64_t seq);
 // the placeholders and the grids disagree.
 std::vector<int64_t> mrope_positions(std::span<const int64_t> ids, int64_t image_token_id, std::span<const ImageGrid> grids,
                                      int64_t spatial_merge);
+
+// position_ids for `inputs` (input_ids [S], and image_grid_thw [images, 3] when the prompt holds
+// images) as a model whose position_ids input has `rank` takes them: 0..S-1 (rank 1) or M-RoPE
+// ids [3, S] (rank 2). Shared by `loopvla run`/`verify` and the generated runtimes' program.
+// Throws InputError for missing or malformed input_ids or grids.
+HostTensor position_ids_for(const std::map<std::string, HostTensor>& inputs, int64_t rank, int64_t image_token_id, int64_t spatial_merge);
 
 }  // namespace loopvla

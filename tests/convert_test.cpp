@@ -24,7 +24,8 @@ namespace loopvla {
 namespace {
 
 std::map<std::string, HostTensor> run_model(const Graph& g, std::vector<int64_t> ids) {
-  std::map<std::string, HostTensor> inputs = {{"input_ids", HostTensor::ints({static_cast<int64_t>(ids.size())}, std::move(ids))}};
+  const auto count = static_cast<int64_t>(ids.size());  // before the move: argument order is unspecified
+  std::map<std::string, HostTensor> inputs = {{"input_ids", HostTensor::ints({count}, std::move(ids))}};
   complete_inputs(g, inputs);
   return Interpreter(g).run(inputs, {});
 }
