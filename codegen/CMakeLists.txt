@@ -5,7 +5,7 @@ set(LOOPVLA_EMBEDDED_RUNTIME
   runtime/kernels_elementwise.cpp runtime/kernels_fast.cpp runtime/kernels_reference.cpp runtime/kernels_rope.cpp
   runtime/kernels_rows.cpp runtime/mapped_file.cpp runtime/mapped_file.h runtime/packed_weights.cpp
   runtime/packed_weights.h runtime/policy_main.cpp runtime/positions.cpp runtime/positions.h
-  runtime/io/atomic_file.cpp runtime/io/atomic_file.h runtime/io/safetensors.cpp runtime/io/safetensors.h
+  runtime/io/atomic_file.cpp runtime/io/atomic_file.h runtime/io/byte_sink.h runtime/io/safetensors.cpp runtime/io/safetensors.h
   runtime/io/safetensors_writer.cpp runtime/io/safetensors_writer.h runtime/io/tensor_io.cpp runtime/io/tensor_io.h
   runtime/io/utf8.cpp runtime/io/utf8.h
 )

@@ -43,10 +43,11 @@ std::string cmake_lists() {
     << "target_compile_options(policy_library PRIVATE ${warnings})\n\n"
     << "# The command-line program: safetensors in, one step, safetensors out.\n"
     << "find_package(nlohmann_json 3 REQUIRED)\n"
+    << "find_package(Threads REQUIRED)  # the safetensors writer's producer lane\n"
     << "add_executable(policy runtime/policy_main.cpp runtime/dtype.cpp runtime/host_tensor.cpp runtime/positions.cpp\n"
     << "  runtime/io/atomic_file.cpp runtime/io/safetensors.cpp runtime/io/safetensors_writer.cpp runtime/io/tensor_io.cpp runtime/io/utf8.cpp)\n"
     << "target_compile_options(policy PRIVATE ${warnings})\n"
-    << "target_link_libraries(policy PRIVATE policy_library nlohmann_json::nlohmann_json)\n"
+    << "target_link_libraries(policy PRIVATE policy_library nlohmann_json::nlohmann_json Threads::Threads)\n"
     << "target_link_options(policy PRIVATE -s)\n";
   return c.str();
 }

@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "runtime/error.h"
+#include "runtime/host_tensor.h"
 #include "runtime/io/atomic_file.h"
 #include "runtime/kernels.h"
 #include "runtime/packed_weights.h"
@@ -34,22 +35,17 @@ void note_uses(const Graph& g, const std::vector<ValueId>& block, std::map<Value
 
 const char* layout_name(Layout l) { return l == Layout::kFloats ? "f32" : l == Layout::kLinear ? "linear" : "raw"; }
 
-int64_t element_count(const std::vector<int64_t>& shape) {
-  int64_t n = 1;
-  for (int64_t d : shape) n *= d;
-  return n;
-}
 
 // The entry's payload bytes: converted, packed or copied.
 std::vector<std::byte> entry_bytes(const Graph& g, const PackedEntry& e) {
   const WeightRef& ref = *g.find_weight(e.weight);
   std::vector<std::byte> out(static_cast<size_t>(e.bytes));
   if (e.layout == Layout::kRaw) {
-    std::memcpy(out.data(), ref.bytes.data(), ref.bytes.size());
+    const std::span<const std::byte> bytes = resident_bytes(ref);
+    std::memcpy(out.data(), bytes.data(), bytes.size());
     return out;
   }
-  std::vector<float> plain(static_cast<size_t>(element_count(ref.shape)));
-  convert_to_f32(ref.dtype, ref.bytes.data(), plain.data(), plain.size());
+  const std::vector<float> plain = weight_floats(ref);
   if (e.layout == Layout::kFloats) {
     std::memcpy(out.data(), plain.data(), plain.size() * sizeof(float));
   } else {
@@ -82,7 +78,7 @@ WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, Constan
     if (l != Layout::kRaw && !is_float_dtype(ref->dtype)) throw InputError("codegen: weight @" + weight + " is not a float tensor");
     if (l == Layout::kLinear && ref->shape.size() != 2) throw InputError("codegen: linear weight @" + weight + " is not 2-D");
     PackedEntry e{weight, l, ref->shape, layout.payload_bytes, 0};
-    e.bytes = l == Layout::kRaw ? static_cast<int64_t>(ref->bytes.size())
+    e.bytes = l == Layout::kRaw ? static_cast<int64_t>(resident_bytes(*ref).size())
               : l == Layout::kFloats ? element_count(ref->shape) * 4
                                      : kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4;
     const int64_t align = static_cast<int64_t>(kPackedWeightsAlignment);

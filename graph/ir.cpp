@@ -1,5 +1,7 @@
 #include "graph/ir.h"
 
+#include <stdexcept>
+
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -10,6 +12,18 @@ ValueId Graph::add_node(Node node) {
 }
 
 void Graph::add_weight(const std::string& name, WeightRef ref) { weights_[name] = std::move(ref); }
+
+std::span<const std::byte> resident_bytes(const WeightRef& w) {
+  if (w.produce) throw std::logic_error("graph: a weight generated at write time has no resident values");
+  return w.bytes;
+}
+
+std::vector<float> weight_floats(const WeightRef& w) {
+  const std::span<const std::byte> bytes = resident_bytes(w);
+  std::vector<float> v(bytes.size() / dtype_size(w.dtype));
+  convert_to_f32(w.dtype, bytes.data(), v.data(), v.size());
+  return v;
+}
 
 const WeightRef* Graph::find_weight(const std::string& name) const {
   const auto it = weights_.find(name);

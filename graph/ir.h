@@ -15,6 +15,7 @@
 
 #include "graph/op_kind.h"
 #include "runtime/dtype.h"
+#include "runtime/io/byte_sink.h"
 
 namespace loopvla {
 
@@ -58,7 +59,15 @@ struct WeightRef {
   std::vector<int64_t> shape;
   std::span<const std::byte> bytes;
   const MappedFile* file = nullptr;  // the mapping `bytes` lie in, when they come from a file
+  // Set instead of `bytes` for a weight generated as it is written (a seeded head initialization):
+  // its values never sit in memory, so only writers can use it; passes that read values refuse it.
+  BytesProducer produce = nullptr;
 };
+
+// A weight's bytes, which must be resident (not a generated weight: std::logic_error).
+std::span<const std::byte> resident_bytes(const WeightRef& w);
+// A float weight's values converted to f32.
+std::vector<float> weight_floats(const WeightRef& w);
 
 class Graph {
  public:

@@ -9,6 +9,7 @@ add_library(loopvla_importer
   json_file.cpp
   model_loader.cpp
   optimize.cpp
+  seeded_values.cpp
   synth.cpp
   tensor_store.cpp
   tensor_table.cpp

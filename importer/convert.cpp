@@ -48,18 +48,16 @@ nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& 
   validate_loop_spec(options.spec, c.num_layers, c.hidden_size, c.num_heads, c.vocab_size);
   const LoopSpec spec = resolve_loop_spec(options.spec, c.num_heads, c.vocab_size);
 
-  std::shared_ptr<HeadWeights> heads;
-  if (spec.heads) {
-    heads = options.heads_path.empty() ? init_head_weights(spec, c.hidden_size, options.seed)
-                                       : load_head_weights(spec, c.hidden_size, options.heads_path);
-  }
+  std::shared_ptr<HeadWeights> trained;
+  if (spec.heads && !options.heads_path.empty()) trained = load_head_weights(spec, c.hidden_size, options.heads_path);
   Graph graph = build_decoder_graph(ckpt, DecoderGraphOptions{options.seq_bound, false});
   PassManager pipeline;
   pipeline.add({"truncate", [&](Graph& g) { truncate_layers(g, spec.anchor_layers + spec.loop_layers); }});
   pipeline.add({"loopify", [&](Graph& g) { loopify(g, spec.anchor_layers, spec.loop_layers, spec.iterations); }});
   if (spec.heads) {
     pipeline.add({"attach_heads", [&](Graph& g) {
-                    register_head_weights(g, heads);
+                    if (trained) register_head_weights(g, trained);
+                    else register_seeded_head_weights(g, spec, c.hidden_size, options.seed);
                     attach_heads(g, spec);
                   }});
   }
@@ -67,11 +65,7 @@ nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& 
   pipeline.run(graph, options.passes);
 
   int64_t loop_parameters = 0;
-  for (const auto& [name, w] : graph.weights()) {
-    int64_t n = 1;
-    for (int64_t d : w.shape) n *= d;
-    loop_parameters += n;
-  }
+  for (const auto& [name, w] : graph.weights()) loop_parameters += element_count(w.shape);
   nlohmann::json config = {
       {"format", 1},
       {"source", {{"path", hf_dir},
@@ -81,8 +75,8 @@ nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& 
                   {"hf_config", ckpt->config.raw}}},
       {"loop", spec_json(spec)},
       {"parameters", loop_parameters},
-      {"heads_trained", heads ? heads->trained : false},
-      {"heads_origin", heads ? heads->origin : "none"},
+      {"heads_trained", trained != nullptr},
+      {"heads_origin", !spec.heads ? "none" : trained ? trained->origin : seeded_heads_origin(options.seed)},
       {"passes", {"truncate", "loopify", spec.heads ? "attach_heads" : "", "dce"}},
   };
   config["passes"].erase(std::remove(config["passes"].begin(), config["passes"].end(), ""), config["passes"].end());

@@ -3,9 +3,9 @@
 #include <cmath>
 #include <set>
 
+#include "importer/seeded_values.h"
 #include "runtime/io/tensor_io.h"
 #include "runtime/error.h"
-#include "runtime/random.h"
 
 namespace loopvla {
 namespace {
@@ -14,29 +14,43 @@ bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-std::vector<float> initial_values(const std::string& name, const std::vector<int64_t>& shape, uint64_t seed) {
-  int64_t count = 1;
-  for (int64_t d : shape) count *= d;
-  std::vector<float> v(static_cast<size_t>(count), 0.0f);
-  SplitMix64 rng(seed ^ stable_hash(name));
-  if (name.rfind("tokens.", 0) == 0) {
-    for (float& x : v) x = rng.uniform_pm1();
-  } else if (shape.size() == 2) {
-    const float scale = std::sqrt(3.0f / static_cast<float>(shape[1]));
-    for (float& x : v) x = scale * rng.uniform_pm1();
-  } else if (ends_with(name, ".weight")) {
-    std::fill(v.begin(), v.end(), 1.0f);  // a norm's gain
-  }
-  return v;
+ValueScale initial_scale(const std::string& name, const std::vector<int64_t>& shape) {
+  if (name.rfind("tokens.", 0) == 0) return {0.0f, 1.0f};
+  if (shape.size() == 2) return {0.0f, std::sqrt(3.0f / static_cast<float>(shape[1]))};
+  if (ends_with(name, ".weight")) return {1.0f, 0.0f};  // a norm's gain
+  return {0.0f, 0.0f};                                  // a bias
+}
+
+BytesProducer seeded_producer(const std::string& name, const std::vector<int64_t>& shape, uint64_t seed) {
+  return [name, shape, seed](const ByteSink& sink) {
+    produce_seeded_values(name, element_count(shape), initial_scale(name, shape), DType::kF32, seed, sink);
+  };
 }
 
 }  // namespace
 
+std::string seeded_heads_origin(uint64_t seed) { return "seed=" + std::to_string(seed); }
+
 std::shared_ptr<HeadWeights> init_head_weights(const LoopSpec& spec, int64_t hidden, uint64_t seed) {
   auto w = std::make_shared<HeadWeights>();
-  for (const auto& [name, shape] : head_tensor_shapes(spec, hidden)) w->tensors[name] = HostTensor::floats(shape, initial_values(name, shape, seed));
-  w->origin = "seed=" + std::to_string(seed);
+  for (const auto& [name, shape] : head_tensor_shapes(spec, hidden)) {
+    std::vector<float> values;
+    values.reserve(static_cast<size_t>(element_count(shape)));
+    seeded_producer(name, shape, seed)([&](std::span<const std::byte> chunk) {
+      const auto* f = reinterpret_cast<const float*>(chunk.data());
+      values.insert(values.end(), f, f + chunk.size() / sizeof(float));
+    });
+    w->tensors[name] = HostTensor::floats(shape, std::move(values));
+  }
+  w->origin = seeded_heads_origin(seed);
   return w;
+}
+
+void register_seeded_head_weights(Graph& graph, const LoopSpec& spec, int64_t hidden, uint64_t seed) {
+  for (const auto& [name, shape] : head_tensor_shapes(spec, hidden)) {
+    WeightRef ref{DType::kF32, shape, {}, nullptr, seeded_producer(name, shape, seed)};
+    graph.add_weight(name, std::move(ref));
+  }
 }
 
 std::shared_ptr<HeadWeights> load_head_weights(const LoopSpec& spec, int64_t hidden, const std::string& path) {

@@ -5,11 +5,12 @@
 #include <filesystem>
 #include <vector>
 
+#include "importer/seeded_values.h"
 #include "runtime/io/atomic_file.h"
 #include "runtime/io/safetensors_writer.h"
 #include "importer/tensor_table.h"
 #include "runtime/error.h"
-#include "runtime/random.h"
+#include "runtime/host_tensor.h"
 
 namespace loopvla {
 namespace {
@@ -53,11 +54,6 @@ void apply_mrope_defaults(ModelConfig& model) {
 
 // Scale of a tensor's values: linear weights ~ 1/sqrt(fan_in) keep activations O(1) through the
 // stack; norms sit near 1 so per-channel scaling is exercised; biases and embeddings are O(0.1-1).
-struct ValueScale {
-  float center;
-  float half_width;
-};
-
 ValueScale value_scale(const TensorSpec& spec) {
   const std::string& n = spec.name;
   if (n.find("norm") != std::string::npos) return {1.0f, 0.2f};
@@ -65,30 +61,6 @@ ValueScale value_scale(const TensorSpec& spec) {
   if (spec.group == TensorGroup::kEmbedding) return {0.0f, 1.0f};
   const float fan_in = static_cast<float>(spec.shape.back());
   return {0.0f, std::sqrt(3.0f / fan_in)};
-}
-
-void produce_random(const TensorSpec& spec, DType dtype, uint64_t seed, const ByteSink& sink) {
-  SplitMix64 rng(seed ^ stable_hash(spec.name));
-  const ValueScale scale = value_scale(spec);
-  int64_t remaining = 1;
-  for (int64_t d : spec.shape) remaining *= d;
-  constexpr int64_t kChunk = 1 << 20;
-  std::vector<std::byte> buffer(static_cast<size_t>(std::min(remaining, kChunk)) * dtype_size(dtype));
-  while (remaining > 0) {
-    const int64_t n = std::min(remaining, kChunk);
-    for (int64_t i = 0; i < n; ++i) {
-      const float v = scale.center + scale.half_width * rng.uniform_pm1();
-      std::byte* dst = buffer.data() + static_cast<size_t>(i) * dtype_size(dtype);
-      if (dtype == DType::kF32) {
-        std::memcpy(dst, &v, 4);
-      } else {
-        const uint16_t bits = dtype == DType::kBF16 ? f32_to_bf16(v) : f32_to_f16(v);
-        std::memcpy(dst, &bits, 2);
-      }
-    }
-    sink(std::span<const std::byte>(buffer.data(), static_cast<size_t>(n) * dtype_size(dtype)));
-    remaining -= n;
-  }
 }
 
 }  // namespace
@@ -144,7 +116,7 @@ void write_synthetic_checkpoint(const ModelConfig& config, const SynthOptions& o
   for (const TensorSpec& spec : decoder_tensor_table(config.decoder)) {
     if (!spec.required) continue;  // tied lm_head is not stored
     tensors.push_back({spec.hf_name, options.dtype, spec.shape, [spec, options](const ByteSink& sink) {
-                         produce_random(spec, options.dtype, options.seed, sink);
+                         produce_seeded_values(spec.name, element_count(spec.shape), value_scale(spec), options.dtype, options.seed, sink);
                        }});
   }
   // Weights first, config last: a directory with a config.json is a complete checkpoint.

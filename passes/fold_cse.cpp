@@ -34,12 +34,6 @@ std::map<ValueId, std::vector<ValueId>> users_of(Graph& g) {
   return users;
 }
 
-std::vector<float> as_f32(const WeightRef& w) {
-  std::vector<float> v(w.bytes.size() / dtype_size(w.dtype));
-  convert_to_f32(w.dtype, w.bytes.data(), v.data(), v.size());
-  return v;
-}
-
 bool gamma_fold_legal(const Graph& g, ValueId norm, const std::vector<ValueId>& users) {
   if (users.empty()) return false;
   for (ValueId u : users) {
@@ -51,7 +45,7 @@ bool gamma_fold_legal(const Graph& g, ValueId norm, const std::vector<ValueId>& 
   }
   const ValueId gamma = g.node(norm).operands[1];
   if (g.node(gamma).kind != OpKind::kWeight) return false;
-  for (float v : as_f32(*g.find_weight(attr_string(g.node(gamma), "name")))) {
+  for (float v : weight_floats(*g.find_weight(attr_string(g.node(gamma), "name")))) {
     int exponent = 0;
     if (!(v > 0) || std::frexp(v, &exponent) != 0.5f) return false;  // not a power of two
   }
@@ -71,13 +65,13 @@ void fold_norm_gamma(Graph& g) {
   std::map<std::pair<std::string, std::string>, ValueId> folded;  // (weight, gamma) -> folded weight
   for (ValueId norm : norms) {
     const std::string gamma_name = attr_string(g.node(g.node(norm).operands[1]), "name");
-    const std::vector<float> gamma = as_f32(*g.find_weight(gamma_name));
+    const std::vector<float> gamma = weight_floats(*g.find_weight(gamma_name));
     for (ValueId u : users[norm]) {
       const std::string w_name = attr_string(g.node(g.node(u).operands[1]), "name");
       const auto key = std::make_pair(w_name, gamma_name);
       if (!folded.count(key)) {
         const WeightRef w = *g.find_weight(w_name);
-        auto data = std::make_shared<std::vector<float>>(as_f32(w));
+        auto data = std::make_shared<std::vector<float>>(weight_floats(w));
         const size_t cols = static_cast<size_t>(w.shape[1]);
         for (size_t i = 0; i < data->size(); ++i) (*data)[i] *= gamma[i % cols];
         folded[key] = add_constant(g, w_name + ".gamma_folded", DType::kF32, w.shape, data);

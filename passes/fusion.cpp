@@ -47,7 +47,8 @@ ValueId stack_weights(Graph& g, const std::vector<ValueId>& parts, const std::st
   shape[0] = 0;
   for (ValueId p : parts) {
     const WeightRef& w = weight_of(g, p);
-    bytes->insert(bytes->end(), w.bytes.begin(), w.bytes.end());
+    const std::span<const std::byte> part = resident_bytes(w);
+    bytes->insert(bytes->end(), part.begin(), part.end());
     shape[0] += w.shape[0];
   }
   return add_constant(g, name, first.dtype, shape, bytes);

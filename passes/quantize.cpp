@@ -19,18 +19,12 @@
 namespace loopvla {
 namespace {
 
-std::vector<float> weight_as_f32(const WeightRef& w) {
-  std::vector<float> v(w.bytes.size() / dtype_size(w.dtype));
-  convert_to_f32(w.dtype, w.bytes.data(), v.data(), v.size());
-  return v;
-}
-
 // Returns the dequantize node standing in for weight node `w`.
 ValueId quantize_one(Graph& g, ValueId w, const QuantizeOptions& o) {
   const std::string name = attr_string(g.node(w), "name");
   const WeightRef ref = *g.find_weight(name);
   const int64_t rows = ref.shape[0], cols = ref.shape[1];
-  const std::vector<float> values = weight_as_f32(ref);
+  const std::vector<float> values = weight_floats(ref);
   ValueId payload, scale;
   Attributes attrs;
   const bool int8 = o.format == "int8";

@@ -18,11 +18,13 @@ HostTensor HostTensor::ints(std::vector<int64_t> shape, std::vector<int64_t> val
   return t;
 }
 
-int64_t HostTensor::element_count() const {
+int64_t element_count(const std::vector<int64_t>& shape) {
   int64_t n = 1;
   for (int64_t d : shape) n *= d;
   return n;
 }
+
+int64_t HostTensor::element_count() const { return loopvla::element_count(shape); }
 
 std::string shape_string(const std::vector<int64_t>& shape) {
   std::string s = "[";

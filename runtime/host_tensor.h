@@ -20,6 +20,8 @@ struct HostTensor {
   int64_t element_count() const;
 };
 
+// The number of elements of a tensor of this shape (1 for a scalar).
+int64_t element_count(const std::vector<int64_t>& shape);
 std::string shape_string(const std::vector<int64_t>& shape);
 
 }  // namespace loopvla

@@ -43,6 +43,16 @@ ConvertOptions no_heads(int64_t anchors, int64_t loop_layers, int64_t iterations
   return o;
 }
 
+// 1 anchor + 2 loop layers x 3 with heads: the small loop model most tests convert to.
+ConvertOptions with_heads(const char* sufficiency_head) {
+  ConvertOptions o;
+  o.spec.anchor_layers = 1;
+  o.spec.loop_layers = 2;
+  o.spec.iterations = 3;
+  o.spec.sufficiency_head = sufficiency_head;
+  return o;
+}
+
 // Equivalence 1: loop = all layers after P, N = 1, no heads IS the source decoder.
 TEST(ConvertEquivalence, IdentityConversionReproducesTheDecoderBitForBit) {
   test::ScratchDir dir;
@@ -161,6 +171,27 @@ TEST(Convert, TrainedHeadsAreTakenByNameAndChecked) {
   expect_error(nan, "'heads.sufficiency.fc2.bias' holds a NaN");
 }
 
+// Seeded heads are generated while the file is written (never held); the values written must be
+// the documented initialization, i.e. what init_head_weights materializes, bit for bit.
+TEST(Convert, StreamedSeededHeadsAreTheDocumentedInitialization) {
+  test::ScratchDir dir;
+  write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3"), {DType::kBF16, 2}, dir.file("hf"));
+  for (const char* head : {"mlp", "cross_attention"}) {
+    ConvertOptions o = with_heads(head);
+    o.seed = 1234;
+    const auto config = convert_checkpoint(dir.file("hf"), dir.file("m.safetensors"), o);
+    EXPECT_FALSE(config["heads_trained"].get<bool>());
+    EXPECT_EQ(config["heads_origin"], "seed=1234");
+    const auto written = read_tensor_file(dir.file("m.safetensors"));
+    const auto expected = init_head_weights(o.spec, 64, 1234);
+    ASSERT_FALSE(expected->tensors.empty());
+    for (const auto& [name, want] : expected->tensors) {
+      ASSERT_TRUE(written.count(name)) << name;
+      EXPECT_TRUE(bitwise_equal(written.at(name), want)) << head << ": " << name;
+    }
+  }
+}
+
 TEST(Convert, BadCombinationsAreNamedErrorsWithoutOutput) {
   test::ScratchDir dir;
   write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3"), {DType::kBF16, 1}, dir.file("hf"));
@@ -214,11 +245,7 @@ TEST(Convert, LoopAndOptimizedGraphsRoundTripThroughText) {
   test::ScratchDir dir;
   write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3-vl"), {DType::kBF16, 5}, dir.file("hf"));
   for (const char* head : {"cross_attention", "mlp"}) {
-    ConvertOptions o;
-    o.spec.anchor_layers = 1;
-    o.spec.loop_layers = 2;
-    o.spec.iterations = 3;
-    o.spec.sufficiency_head = head;
+    ConvertOptions o = with_heads(head);
     o.spec.visual_tokens = 4;
     const std::string path = dir.file(std::string(head) + ".safetensors");
     convert_checkpoint(dir.file("hf"), path, o);

@@ -45,6 +45,17 @@ TEST(GraphText, EveryFixtureAndSynthGraphRoundTrips) {
   }
 }
 
+// A generated weight (produced while written) has no resident values: readers refuse it instead
+// of reading an empty span; resident weights convert to f32 from any float dtype.
+TEST(Graph, GeneratedWeightsHaveNoResidentValues) {
+  const std::vector<uint16_t> bf16 = {0x3f80, 0xc000};  // 1, -2
+  const WeightRef resident{DType::kBF16, {2}, std::as_bytes(std::span(bf16))};
+  EXPECT_EQ(weight_floats(resident), (std::vector<float>{1.0f, -2.0f}));
+  WeightRef generated{DType::kF32, {2}, {}, nullptr, [](const ByteSink&) {}};
+  EXPECT_THROW(resident_bytes(generated), std::logic_error);
+  EXPECT_THROW(weight_floats(generated), std::logic_error);
+}
+
 // h -> loop 3 x (h + linear(h)) -> out, with the iteration's hidden state also yielded per iteration.
 Graph residual_loop_graph(const std::vector<float>& weight, int64_t bound) {
   Graph g;

@@ -3,7 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
-#include <opencv2/imgcodecs.hpp>
+#include <png.h>
+
 #include <opencv2/imgproc.hpp>
 
 #include "runtime/io/atomic_file.h"
@@ -14,6 +15,23 @@ namespace {
 
 const cv::Scalar kColors[] = {{200, 80, 30}, {40, 40, 220}, {40, 160, 40}, {160, 40, 160}};
 constexpr int kWidth = 1000, kHeight = 640, kLeft = 110, kRight = 200, kTop = 50, kBottom = 200;
+
+// The image (8-bit BGR) as PNG file bytes, through libpng's simplified API.
+std::string encode_png(const cv::Mat& bgr, const std::string& path) {
+  png_image image{};
+  image.version = PNG_IMAGE_VERSION;
+  image.width = static_cast<png_uint_32>(bgr.cols);
+  image.height = static_cast<png_uint_32>(bgr.rows);
+  image.format = PNG_FORMAT_BGR;
+  const auto stride = static_cast<png_int_32>(bgr.step);
+  png_alloc_size_t size = 0;
+  std::string bytes;
+  if (png_image_write_to_memory(&image, nullptr, &size, 0, bgr.data, stride, nullptr)) {
+    bytes.resize(size);
+    if (png_image_write_to_memory(&image, bytes.data(), &size, 0, bgr.data, stride, nullptr)) return bytes.substr(0, size);
+  }
+  throw InputError(path + ": cannot encode PNG: " + image.message);
+}
 
 void text(cv::Mat& img, const std::string& s, cv::Point at, double scale = 0.45, int thickness = 1) {
   cv::putText(img, s, at, cv::FONT_HERSHEY_SIMPLEX, scale, {30, 30, 30}, thickness, cv::LINE_AA);
@@ -98,9 +116,7 @@ void write_line_chart(const std::string& path, const std::string& title, const s
     text(img, series[s].name, {kLeft + plot_w + 45, ly});
   }
   if (log_y) text(img, "exact zeros at the bottom edge", {kLeft + plot_w + 15, kTop + plot_h}, 0.35);
-  std::vector<uchar> png;
-  if (!cv::imencode(".png", img, png)) throw InputError(path + ": cannot encode PNG");
-  write_text_file(path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  write_text_file(path, encode_png(img, path));
 }
 
 }  // namespace loopvla

@@ -15,15 +15,13 @@ namespace loopvla {
 
 namespace {
 
-
 // The float weight a quantized payload and its scales encode (passes/quantize.cpp).
 std::vector<float> dequantize_weight(const Graph& g, const Node& n) {
   const WeightRef* payload = g.find_weight(attr_string(g.node(n.operands[0]), "name"));
   const WeightRef* scale_ref = g.find_weight(attr_string(g.node(n.operands[1]), "name"));
-  std::vector<float> scale(scale_ref->bytes.size() / 4);
-  std::memcpy(scale.data(), scale_ref->bytes.data(), scale_ref->bytes.size());
+  const std::vector<float> scale = weight_floats(*scale_ref);
   const int64_t rows = n.type.dims[0], cols = n.type.dims[1];
-  const auto* bytes = reinterpret_cast<const uint8_t*>(payload->bytes.data());
+  const auto* bytes = reinterpret_cast<const uint8_t*>(resident_bytes(*payload).data());
   std::vector<float> out(static_cast<size_t>(rows * cols));
   if (attr_string(n, "format") == "int8") {
     kernels::dequantize_int8(bytes, scale.data(), rows, cols, out.data());
@@ -43,13 +41,12 @@ Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
   for (const auto& [name, ref] : graph.weights()) {
     if (!is_float_dtype(ref.dtype)) continue;  // quantized payloads are read raw by dequantize
     Weight w;
-    const size_t count = ref.bytes.size() / dtype_size(ref.dtype);
-    const bool aligned = reinterpret_cast<uintptr_t>(ref.bytes.data()) % alignof(float) == 0;
+    const std::span<const std::byte> bytes = resident_bytes(ref);
+    const bool aligned = reinterpret_cast<uintptr_t>(bytes.data()) % alignof(float) == 0;
     if (ref.dtype == DType::kF32 && aligned) {
-      w.data = reinterpret_cast<const float*>(ref.bytes.data());
+      w.data = reinterpret_cast<const float*>(bytes.data());
     } else {
-      w.converted.resize(count);
-      convert_to_f32(ref.dtype, ref.bytes.data(), w.converted.data(), count);
+      w.converted = weight_floats(ref);
       w.data = w.converted.data();
     }
     weights_.emplace(name, std::move(w));

@@ -33,23 +33,28 @@ AtomicFile::~AtomicFile() {
 
 void AtomicFile::fail(const char* what) const { throw InputError(path_ + ": " + what + ": " + std::strerror(errno)); }
 
-void AtomicFile::flush_buffer() {
+void AtomicFile::write_at(uint64_t at, std::span<const std::byte> bytes) const {
   size_t done = 0;
-  while (done < buffer_.size()) {
-    const ssize_t n = ::write(fd_, buffer_.data() + done, buffer_.size() - done);
+  while (done < bytes.size()) {
+    const ssize_t n = ::pwrite(fd_, bytes.data() + done, bytes.size() - done, static_cast<off_t>(at + done));
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) fail("write failed");
     done += static_cast<size_t>(n);
   }
+}
+
+void AtomicFile::flush_buffer() {
+  write_at(flushed_, buffer_);
+  flushed_ += buffer_.size();
   buffer_.clear();
 }
 
 void AtomicFile::write(std::span<const std::byte> bytes) {
-  written_ += bytes.size();
   if (buffer_.size() + bytes.size() > kBufferBytes) flush_buffer();
+  written_ += bytes.size();
   if (bytes.size() >= kBufferBytes) {
-    buffer_.assign(bytes.begin(), bytes.end());
-    flush_buffer();
+    write_at(flushed_, bytes);  // large spans go straight to the kernel: no copy, no fresh buffer pages
+    flushed_ += bytes.size();
     return;
   }
   buffer_.insert(buffer_.end(), bytes.begin(), bytes.end());
@@ -57,13 +62,22 @@ void AtomicFile::write(std::span<const std::byte> bytes) {
 
 void AtomicFile::write(std::string_view text) { write(std::as_bytes(std::span(text.data(), text.size()))); }
 
-void AtomicFile::copy_from(const MappedFile& source, uint64_t offset, uint64_t size) {
+uint64_t AtomicFile::reserve(uint64_t size) {
   flush_buffer();
+  const uint64_t at = written_;
   written_ += size;
+  flushed_ = written_;
+  return at;
+}
+
+void AtomicFile::copy_from(const MappedFile& source, uint64_t offset, uint64_t size) { copy_at(reserve(size), source, offset, size); }
+
+void AtomicFile::copy_at(uint64_t at, const MappedFile& source, uint64_t offset, uint64_t size) const {
   auto in_offset = static_cast<loff_t>(offset);
+  auto out_offset = static_cast<loff_t>(at);
   uint64_t left = size;
   while (left > 0) {
-    const ssize_t n = ::copy_file_range(source.fd(), &in_offset, fd_, nullptr, static_cast<size_t>(left), 0);
+    const ssize_t n = ::copy_file_range(source.fd(), &in_offset, fd_, &out_offset, static_cast<size_t>(left), 0);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;  // not supported here (or a short source): finish through user memory
     left -= static_cast<uint64_t>(n);
@@ -71,8 +85,8 @@ void AtomicFile::copy_from(const MappedFile& source, uint64_t offset, uint64_t s
   if (left == 0) return;
   std::vector<std::byte> chunk(kBufferBytes);
   source.stream(static_cast<uint64_t>(in_offset), left, chunk, [&](std::span<const std::byte> part) {
-    buffer_.assign(part.begin(), part.end());
-    flush_buffer();
+    write_at(static_cast<uint64_t>(out_offset), part);
+    out_offset += static_cast<loff_t>(part.size());
   });
 }
 

@@ -18,13 +18,22 @@ class AtomicFile {
   AtomicFile(const AtomicFile&) = delete;
   AtomicFile& operator=(const AtomicFile&) = delete;
 
+  // Appending (buffered).
   void write(std::span<const std::byte> bytes);
   void write(std::string_view text);
   // Appends bytes [offset, offset + size) of `source` without passing them through user memory
-  // (copy_file_range; pread/write where the kernel cannot), so streaming a checkpoint's retained
-  // tensors costs neither page faults on the mapping nor a copy.
+  // (see copy_at).
   void copy_from(const MappedFile& source, uint64_t offset, uint64_t size);
   uint64_t bytes_written() const { return written_; }
+  // Reserves `size` bytes at the end for positional writes and returns where they start.
+  uint64_t reserve(uint64_t size);
+
+  // Positional writes into reserved space, unbuffered; several threads may write disjoint ranges.
+  void write_at(uint64_t at, std::span<const std::byte> bytes) const;
+  // copy_file_range (pread/write where the kernel cannot): a checkpoint's retained tensors cost
+  // neither page faults on the mapping nor a copy through user memory.
+  void copy_at(uint64_t at, const MappedFile& source, uint64_t offset, uint64_t size) const;
+
   void commit();  // flush, close, rename over `path`
 
  private:
@@ -35,7 +44,8 @@ class AtomicFile {
   std::string temp_path_;
   int fd_ = -1;
   std::vector<std::byte> buffer_;
-  uint64_t written_ = 0;
+  uint64_t written_ = 0;  // bytes appended or reserved
+  uint64_t flushed_ = 0;  // where the buffer's bytes go
 };
 
 // Writes `text` to `path` atomically.

@@ -8,6 +8,7 @@
 
 #include "runtime/io/utf8.h"
 #include "runtime/error.h"
+#include "runtime/host_tensor.h"
 
 namespace loopvla {
 namespace {
@@ -130,11 +131,7 @@ void check_offsets_tile_buffer(const std::vector<TensorInfo>& sorted, uint64_t b
 
 }  // namespace
 
-int64_t TensorInfo::element_count() const {
-  int64_t n = 1;
-  for (int64_t d : shape) n *= d;
-  return n;
-}
+int64_t TensorInfo::element_count() const { return loopvla::element_count(shape); }
 
 const TensorInfo* SafetensorsHeader::find(const std::string& name) const {
   const auto it = index.find(name);

@@ -1,6 +1,9 @@
 #include "runtime/io/safetensors_writer.h"
 
 #include <algorithm>
+#include <exception>
+#include <stdexcept>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -15,6 +18,25 @@ uint64_t byte_size_of(const TensorToWrite& t) {
   uint64_t n = dtype_size(t.dtype);
   for (int64_t d : t.shape) n *= static_cast<uint64_t>(d);
   return n;
+}
+
+// Runs a producer into its reserved range [at, at + expected), in chunks of up to 1 MiB.
+void produce_at(const AtomicFile& out, uint64_t at, const TensorToWrite& t, uint64_t expected) {
+  constexpr size_t kChunk = size_t{1} << 20;
+  std::vector<std::byte> buffer;
+  uint64_t emitted = 0;
+  auto flush = [&] {
+    if (emitted + buffer.size() > expected) throw std::logic_error("write_safetensors: producer of '" + t.name + "' emitted too many bytes");
+    out.write_at(at + emitted, buffer);
+    emitted += buffer.size();
+    buffer.clear();
+  };
+  t.produce([&](std::span<const std::byte> chunk) {
+    if (buffer.size() + chunk.size() > kChunk) flush();
+    buffer.insert(buffer.end(), chunk.begin(), chunk.end());
+  });
+  flush();
+  if (emitted != expected) throw std::logic_error("write_safetensors: producer of '" + t.name + "' emitted the wrong byte count");
 }
 
 }  // namespace
@@ -59,18 +81,31 @@ void write_safetensors(const std::string& path, std::vector<TensorToWrite> tenso
   for (int i = 0; i < 8; ++i) length[i] = static_cast<std::byte>((header.size() >> (8 * i)) & 0xff);
   out.write(std::span<const std::byte>(length, 8));
   out.write(header);
-  for (const auto& t : tensors) {
-    const uint64_t expected = byte_size_of(t);
-    const uint64_t before = out.bytes_written();
-    if (t.source_file != nullptr) {
-      out.copy_from(*t.source_file, t.source_offset, expected);
-    } else {
-      t.produce([&](std::span<const std::byte> chunk) { out.write(chunk); });
+  std::vector<uint64_t> at(tensors.size());
+  for (size_t i = 0; i < tensors.size(); ++i) at[i] = out.reserve(byte_size_of(tensors[i]));
+  // Two lanes over disjoint ranges: file ranges are copied by the kernel on this thread while the
+  // producers (seeded initializations, converted values) compute on another, so on two cores
+  // generating hundreds of MB of values hides behind the copy.
+  auto produce_all = [&] {
+    for (size_t i = 0; i < tensors.size(); ++i) {
+      if (tensors[i].source_file == nullptr) produce_at(out, at[i], tensors[i], byte_size_of(tensors[i]));
     }
-    if (out.bytes_written() - before != expected) {
-      throw std::logic_error("write_safetensors: producer of '" + t.name + "' emitted the wrong byte count");
+  };
+  std::exception_ptr producer_error;
+  {
+    std::jthread producers([&] {
+      try {
+        produce_all();
+      } catch (...) {
+        producer_error = std::current_exception();
+      }
+    });
+    for (size_t i = 0; i < tensors.size(); ++i) {
+      const TensorToWrite& t = tensors[i];
+      if (t.source_file != nullptr) out.copy_at(at[i], *t.source_file, t.source_offset, byte_size_of(t));
     }
-  }
+  }  // joins the producers, also when a copy throws
+  if (producer_error) std::rethrow_exception(producer_error);
   out.commit();
 }
 

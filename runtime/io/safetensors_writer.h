@@ -10,11 +10,9 @@
 #include <vector>
 
 #include "runtime/dtype.h"
+#include "runtime/io/byte_sink.h"
 
 namespace loopvla {
-
-// Receives a tensor's bytes in order, in chunks of any size.
-using ByteSink = std::function<void(std::span<const std::byte>)>;
 
 class MappedFile;
 
@@ -22,7 +20,7 @@ struct TensorToWrite {
   std::string name;
   DType dtype = DType::kF32;
   std::vector<int64_t> shape;
-  std::function<void(const ByteSink&)> produce;  // must emit exactly product(shape) * dtype_size bytes
+  BytesProducer produce;  // must emit exactly product(shape) * dtype_size bytes
   // Alternatively the bytes are a range of a file: copied kernel-side (see AtomicFile::copy_from).
   const MappedFile* source_file = nullptr;
   uint64_t source_offset = 0;
