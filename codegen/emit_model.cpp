@@ -508,6 +508,7 @@ class ModelEmitter {
   std::string section_;
   int64_t scratch_floats_ = 0;
   int64_t decoded_floats_ = 0;
+  int64_t panel_scratch_floats_ = 0;
   ValueId loop_ = kNoValue;
   HaltingRecipe default_recipe_;
 };
@@ -634,11 +635,15 @@ std::string ModelEmitter::weights_struct() const {
   out << "// Every constant the forward pass reads; bind_weights points them into the mapped file.\nstruct Weights {\n";
   for (const auto& [id, use] : uses_) {
     const Node& n = g_.node(id);
-    const std::string source = n.kind == OpKind::kWeight ? "@" + attr_string(n, "name") : n.name + " (decoded at open)";
+    const bool quantized = n.kind == OpKind::kDequantize;
+    const std::string source = quantized ? n.name : "@" + attr_string(n, "name");
     Type as_f32 = n.type;  // the file holds every float constant as f32
     as_f32.dtype = DType::kF32;
-    if (use.plain) out << "  const float* " << plain_.at(id) << " = nullptr;  // " << type_to_string(as_f32) << " " << source << "\n";
-    if (use.linear) out << "  k::LinearWeights " << linear_.at(id) << ";  // " << type_to_string(as_f32) << " " << source << ", packed for k::linear\n";
+    if (use.plain) out << "  const float* " << plain_.at(id) << " = nullptr;  // " << type_to_string(as_f32) << " " << source << (quantized ? " (decoded at open)" : "") << "\n";
+    if (use.linear) {
+      out << "  k::LinearWeights " << linear_.at(id) << ";  // " << type_to_string(as_f32) << " " << source
+          << (quantized ? ", " + attr_string(n, "format") + " panels for k::linear" : ", packed for k::linear") << "\n";
+    }
   }
   out << "};\n";
   return out.str();
@@ -646,7 +651,7 @@ std::string ModelEmitter::weights_struct() const {
 
 std::string ModelEmitter::bind_weights() {
   std::ostringstream out;
-  out << "void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, Weights& w) {\n";
+  out << "void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, [[maybe_unused]] float* panel_scratch, Weights& w) {\n";
   for (const auto& [id, use] : uses_) {
     const Node& n = g_.node(id);
     if (n.kind == OpKind::kWeight) {
@@ -655,9 +660,19 @@ std::string ModelEmitter::bind_weights() {
       if (use.linear) out << "  w." << linear_.at(id) << ".packed = floats_at(payload, " << layout_.find(name, Layout::kLinear).offset << ");\n";
       continue;
     }
+    const std::string& payload_name = attr_string(g_.node(n.operands[0]), "name");
+    const std::string& scale_name = attr_string(g_.node(n.operands[1]), "name");
+    if (use.linear) {
+      const PackedEntry& codes = layout_.find(payload_name, Layout::kQuantizedCodes);
+      out << "  w." << linear_.at(id) << ".quantized = {bytes_at(payload, " << codes.offset << "), floats_at(payload, "
+          << layout_.find(scale_name, Layout::kQuantizedScales).offset << "), " << codes.quantized.bits << ", " << codes.quantized.group
+          << ", panel_scratch};  // " << n.name << ": dequantized a block of panels at a time\n";
+      panel_scratch_floats_ = std::max(panel_scratch_floats_, kernels::quantized_panel_scratch_floats(codes.quantized.cols));
+    }
+    if (!use.plain) continue;
     const int64_t rows = n.type.dims[0], cols = n.type.dims[1];
-    const int64_t payload = layout_.find(attr_string(g_.node(n.operands[0]), "name"), Layout::kRaw).offset;
-    const int64_t scale = layout_.find(attr_string(g_.node(n.operands[1]), "name"), Layout::kRaw).offset;
+    const int64_t payload = layout_.find(payload_name, Layout::kRaw).offset;
+    const int64_t scale = layout_.find(scale_name, Layout::kRaw).offset;
     const std::string dims = std::to_string(rows) + ", " + std::to_string(cols);
     out << "  {  // " << n.name << ": " << attr_string(n, "format") << " payload and scales, decoded once here\n";
     out << "    std::vector<float> plain(" << rows * cols << ");\n";
@@ -667,16 +682,9 @@ std::string ModelEmitter::bind_weights() {
       out << "    k::dequantize_int4(bytes_at(payload, " << payload << "), floats_at(payload, " << scale << "), " << dims << ", " << attr_int(n, "group")
           << ", plain.data());\n";
     }
-    if (use.linear) {
-      out << "    k::pack_linear_weights(plain.data(), " << dims << ", decoded + " << decoded_floats_ << ");\n";
-      out << "    w." << linear_.at(id) << ".packed = decoded + " << decoded_floats_ << ";\n";
-      decoded_floats_ += (kernels::packed_linear_floats(rows, cols) + 15) / 16 * 16;
-    }
-    if (use.plain) {
-      out << "    std::memcpy(decoded + " << decoded_floats_ << ", plain.data(), plain.size() * sizeof(float));\n";
-      out << "    w." << plain_.at(id) << " = decoded + " << decoded_floats_ << ";\n";
-      decoded_floats_ += (rows * cols + 15) / 16 * 16;
-    }
+    out << "    std::memcpy(decoded + " << decoded_floats_ << ", plain.data(), plain.size() * sizeof(float));\n";
+    out << "    w." << plain_.at(id) << " = decoded + " << decoded_floats_ << ";\n";
+    decoded_floats_ += (rows * cols + 15) / 16 * 16;
     out << "  }\n";
   }
   out << "}\n";
@@ -698,7 +706,8 @@ std::string ModelEmitter::model_source(const std::string& forward) {
   m << "constexpr int64_t kIterations = " << (loop_ != kNoValue ? attr_int(g_.node(loop_), "bound") : 0) << ";\n";
   m << "constexpr int64_t kArenaBytes = " << plan_.arena_bytes << ";\n";
   m << "constexpr int64_t kScratchFloats = " << std::max<int64_t>(scratch_floats_, 1) << ";\n";
-  m << "constexpr int64_t kDecodedFloats = " << std::max<int64_t>(decoded_floats_, 1) << ";  // quantized weights, decoded at open\n";
+  m << "constexpr int64_t kDecodedFloats = " << std::max<int64_t>(decoded_floats_, 1) << ";  // quantized weights read as floats, decoded at open\n";
+  m << "constexpr int64_t kPanelScratchFloats = " << std::max<int64_t>(panel_scratch_floats_, 1) << ";  // quantized linears' dequantized panels\n";
   char hash[32];
   std::snprintf(hash, sizeof hash, "0x%016llxull", static_cast<unsigned long long>(layout_.hash));
   m << "constexpr uint64_t kLayoutHash = " << hash << ";  // of the packed weights' table below\n";
@@ -718,13 +727,14 @@ std::string ModelEmitter::model_source(const std::string& forward) {
   m << "struct policy_handle {\n"
        "  explicit policy_handle(const char* path)\n"
        "      : file(path, kLayoutHash), arena_storage(kArenaBytes + 64), scratch(kScratchFloats), decoded(kDecodedFloats),\n"
+       "        panel_scratch(kPanelScratchFloats),\n"
        "        halting(halting_recipe(kDefaultRecipe), kIterations > 0 ? kIterations : 1) {\n"
        "    const auto address = reinterpret_cast<uintptr_t>(arena_storage.data());\n"
        "    arena = arena_storage.data() + (64 - address % 64) % 64;\n"
-       "    bind_weights(file.payload(), decoded.data(), w);\n"
+       "    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);\n"
        "  }\n"
        "  loopvla::PackedWeights file;\n  std::vector<std::byte> arena_storage;\n  std::byte* arena = nullptr;\n"
-       "  std::vector<float> scratch;\n  std::vector<float> decoded;\n  Weights w;\n  loopvla::HaltingState halting;\n  char error[512] = \"\";\n};\n\n";
+       "  std::vector<float> scratch;\n  std::vector<float> decoded;\n  std::vector<float> panel_scratch;\n  Weights w;\n  loopvla::HaltingState halting;\n  char error[512] = \"\";\n};\n\n";
   m << "namespace {\n\n"
        "int fail(policy_handle* h, const char* format, ...) {\n  va_list args;\n  va_start(args, format);\n"
        "  std::vsnprintf(h->error, sizeof h->error, format, args);\n  va_end(args);\n  return 1;\n}\n\n";

@@ -33,12 +33,35 @@ void note_uses(const Graph& g, const std::vector<ValueId>& block, std::map<Value
   }
 }
 
-const char* layout_name(Layout l) { return l == Layout::kFloats ? "f32" : l == Layout::kLinear ? "linear" : "raw"; }
+const char* layout_name(Layout l) {
+  switch (l) {
+    case Layout::kFloats: return "f32";
+    case Layout::kLinear: return "linear";
+    case Layout::kRaw: return "raw";
+    case Layout::kQuantizedCodes: return "quantized-codes";
+    case Layout::kQuantizedScales: return "quantized-scales";
+  }
+  return "?";
+}
+
+// The codes or the scales of a quantized linear weight in panel order.
+std::vector<std::byte> quantized_panel_bytes(const Graph& g, const PackedEntry& e) {
+  const QuantizedSource& q = e.quantized;
+  const std::span<const std::byte> payload = resident_bytes(*g.find_weight(q.payload));
+  const std::vector<float> scale = weight_floats(*g.find_weight(q.scale));
+  std::vector<uint8_t> codes(static_cast<size_t>(kernels::quantized_panel_code_bytes(q.rows, q.cols, q.bits)));
+  std::vector<float> scales(static_cast<size_t>(kernels::quantized_panel_scale_floats(q.rows, q.cols, q.group)));
+  kernels::pack_quantized_linear(reinterpret_cast<const uint8_t*>(payload.data()), scale.data(), q.rows, q.cols, q.bits, q.group, codes.data(),
+                                 scales.data());
+  const auto bytes = e.layout == Layout::kQuantizedCodes ? std::as_bytes(std::span(codes)) : std::as_bytes(std::span(scales));
+  return {bytes.begin(), bytes.end()};
+}
 
 
 // The entry's payload bytes: converted, packed or copied.
 std::vector<std::byte> entry_bytes(const Graph& g, const PackedEntry& e) {
   const WeightRef& ref = *g.find_weight(e.weight);
+  if (e.layout == Layout::kQuantizedCodes || e.layout == Layout::kQuantizedScales) return quantized_panel_bytes(g, e);
   std::vector<std::byte> out(static_cast<size_t>(e.bytes));
   if (e.layout == Layout::kRaw) {
     const std::span<const std::byte> bytes = resident_bytes(ref);
@@ -71,24 +94,41 @@ const PackedEntry& WeightsLayout::find(const std::string& weight, Layout layout)
 
 WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, ConstantUse>& uses) {
   WeightsLayout layout;
-  auto add = [&](const std::string& weight, Layout l) {
-    for (const PackedEntry& e : layout.entries) if (e.weight == weight && e.layout == l) return;
-    const WeightRef* ref = graph.find_weight(weight);
-    if (ref == nullptr) throw std::logic_error("codegen: weight @" + weight + " has no bytes");
-    if (l != Layout::kRaw && !is_float_dtype(ref->dtype)) throw InputError("codegen: weight @" + weight + " is not a float tensor");
-    if (l == Layout::kLinear && ref->shape.size() != 2) throw InputError("codegen: linear weight @" + weight + " is not 2-D");
-    PackedEntry e{weight, l, ref->shape, layout.payload_bytes, 0};
-    e.bytes = l == Layout::kRaw ? static_cast<int64_t>(resident_bytes(*ref).size())
-              : l == Layout::kFloats ? element_count(ref->shape) * 4
-                                     : kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4;
+  auto place = [&](PackedEntry e) {
+    for (const PackedEntry& o : layout.entries) if (o.weight == e.weight && o.layout == e.layout) return;
     const int64_t align = static_cast<int64_t>(kPackedWeightsAlignment);
+    e.offset = layout.payload_bytes;
     layout.payload_bytes += (e.bytes + align - 1) / align * align;
     layout.entries.push_back(std::move(e));
+  };
+  auto weight_ref = [&](const std::string& weight) {
+    const WeightRef* ref = graph.find_weight(weight);
+    if (ref == nullptr) throw std::logic_error("codegen: weight @" + weight + " has no bytes");
+    return ref;
+  };
+  auto add = [&](const std::string& weight, Layout l) {
+    const WeightRef* ref = weight_ref(weight);
+    if (l != Layout::kRaw && !is_float_dtype(ref->dtype)) throw InputError("codegen: weight @" + weight + " is not a float tensor");
+    if (l == Layout::kLinear && ref->shape.size() != 2) throw InputError("codegen: linear weight @" + weight + " is not 2-D");
+    const int64_t bytes = l == Layout::kRaw ? static_cast<int64_t>(resident_bytes(*ref).size())
+                          : l == Layout::kFloats ? element_count(ref->shape) * 4
+                                                 : kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4;
+    place({weight, l, ref->shape, 0, bytes});
+  };
+  // A quantized linear weight stays quantized: its codes and scales in the fast path's panel order.
+  auto add_quantized = [&](const Node& n) {
+    QuantizedSource q{attr_string(graph.node(n.operands[0]), "name"), attr_string(graph.node(n.operands[1]), "name"), n.type.dims[0], n.type.dims[1]};
+    const bool int8 = attr_string(n, "format") == "int8";
+    q.bits = int8 ? 8 : 4;
+    q.group = int8 ? q.cols : attr_int(n, "group");
+    place({q.payload, Layout::kQuantizedCodes, weight_ref(q.payload)->shape, 0, kernels::quantized_panel_code_bytes(q.rows, q.cols, q.bits), q});
+    place({q.scale, Layout::kQuantizedScales, weight_ref(q.scale)->shape, 0, kernels::quantized_panel_scale_floats(q.rows, q.cols, q.group) * 4, q});
   };
   for (const auto& [id, use] : uses) {
     const Node& n = graph.node(id);
     if (n.kind == OpKind::kDequantize) {
-      for (ValueId part : n.operands) add(attr_string(graph.node(part), "name"), Layout::kRaw);
+      if (use.plain) for (ValueId part : n.operands) add(attr_string(graph.node(part), "name"), Layout::kRaw);
+      if (use.linear) add_quantized(n);
       continue;
     }
     const std::string& name = attr_string(n, "name");

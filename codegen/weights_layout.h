@@ -12,9 +12,17 @@
 namespace loopvla::codegen {
 
 // How generated code reads a constant: as plain row-major floats, as a linear layer's weights
-// (kernels::pack_linear_weights layout), or, for the integer payload and scales of a quantized
-// weight, as the stored bytes (decoded at open).
-enum class Layout : uint8_t { kFloats, kLinear, kRaw };
+// (kernels::pack_linear_weights layout), for the integer payload and scales of a quantized weight
+// read as floats by some op, as the stored bytes (decoded at open), and for a quantized linear
+// weight, as the codes and scales of kernels::pack_quantized_linear (kept quantized in memory).
+enum class Layout : uint8_t { kFloats, kLinear, kRaw, kQuantizedCodes, kQuantizedScales };
+
+// What a quantized-panel entry is packed from: the dequantize node's payload and scale weights.
+struct QuantizedSource {
+  std::string payload, scale;
+  int64_t rows = 0, cols = 0, group = 0;
+  int bits = 0;
+};
 
 struct ConstantUse {
   bool plain = false;   // read as floats by some op
@@ -31,6 +39,7 @@ struct PackedEntry {
   std::vector<int64_t> shape;
   int64_t offset = 0;  // in the payload, a multiple of 64
   int64_t bytes = 0;
+  QuantizedSource quantized = {};  // kQuantizedCodes and kQuantizedScales only
 };
 
 struct WeightsLayout {

@@ -12,12 +12,26 @@ namespace loopvla::kernels {
 
 enum class Mode : uint8_t { kReference, kFast };
 
-// A linear layer's weights w[out, in] in both layouts: `plain` (row-major, read by the reference)
-// and `packed` (pack_linear_weights, read by the fast path). Either may be null when its mode is
-// never used.
+// A quantized linear layer kept quantized in memory (pack_quantized_linear), in the fast path's
+// panel order: per panel of kLinearPanel outputs, k-major codes (int8: a byte per weight; int4:
+// two signed nibbles per byte, output 2j low, 2j + 1 high) and scales [panel][in / group][32].
+// The fast path dequantizes a block of panels at a time into `panel_scratch` (same products as
+// dequantize_int8/int4, so the same bits as the packed f32 weights) and multiplies from there.
+struct QuantizedPanels {
+  const uint8_t* codes = nullptr;
+  const float* scales = nullptr;
+  int bits = 0;                    // 8 or 4; 0: not quantized
+  int64_t group = 0;               // inputs per scale (int8: all of them)
+  float* panel_scratch = nullptr;  // quantized_panel_scratch_floats(in) floats; one call at a time
+};
+
+// A linear layer's weights w[out, in]: `plain` (row-major, read by the reference), `packed`
+// (pack_linear_weights, read by the fast path) or `quantized` (read by the fast path instead of
+// `packed`). Any may be absent when its mode is never used.
 struct LinearWeights {
   const float* plain = nullptr;
   const float* packed = nullptr;
+  QuantizedPanels quantized = {};
 };
 
 // The fast path's layout: panels of kLinearPanel outputs (the last padded with zeros), each
@@ -25,6 +39,15 @@ struct LinearWeights {
 inline constexpr int64_t kLinearPanel = 32;
 inline int64_t packed_linear_floats(int64_t out, int64_t in) { return (out + kLinearPanel - 1) / kLinearPanel * kLinearPanel * in; }
 void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed);
+
+// Quantized panels from the quantize pass's payload (int8: u8[out, in]; int4: u8[out, in / 2],
+// low nibble = even column) and scales f32[out, in / group]; padded outputs get code 0, scale 0.
+inline constexpr int64_t kQuantizedPanelBlock = 2;  // panels dequantized together (at most)
+inline int64_t quantized_panel_code_bytes(int64_t out, int64_t in, int bits) { return packed_linear_floats(out, in) * bits / 8; }
+inline int64_t quantized_panel_scale_floats(int64_t out, int64_t in, int64_t group) { return packed_linear_floats(out, in) / group; }
+inline int64_t quantized_panel_scratch_floats(int64_t in) { return kQuantizedPanelBlock * kLinearPanel * in; }
+void pack_quantized_linear(const uint8_t* payload, const float* scale, int64_t out, int64_t in, int bits, int64_t group, uint8_t* codes,
+                           float* scales);
 
 // y[rows, out] = x[rows, in] * w[out, in]^T (+ bias[out] when not null). Fast: each element is
 // the sequential dot product over k (fused multiply-add where the ISA has it) plus bias, so a row

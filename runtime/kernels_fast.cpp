@@ -78,6 +78,34 @@ void panel_block(const float* x, int64_t rows, int64_t in, const float* panels, 
   if (r < rows) tail_rows<P>(static_cast<int>(rows - r), x + r * in, in, panels, out_left, bias, y + r * out, out);
 }
 
+// Panels [first, first + count) of `q` dequantized into the packed f32 layout at `dst`: each value
+// is float(code) * scale, the product dequantize_int8/int4 compute, so the GEMM sees the same bits.
+void dequantize_panels(const QuantizedPanels& q, int64_t in, int64_t first, int count, float* dst) {
+  const int64_t groups = in / q.group;
+  for (int p = 0; p < count; ++p) {
+    const int64_t panel = first + p;
+    float* out = dst + p * in * kLinearPanel;
+    for (int64_t g = 0; g < groups; ++g) {
+      const float* s = q.scales + (panel * groups + g) * kLinearPanel;
+      for (int64_t k = g * q.group; k < (g + 1) * q.group; ++k) {
+        float* row = out + k * kLinearPanel;
+        if (q.bits == 8) {
+          const auto* codes = reinterpret_cast<const int8_t*>(q.codes) + (panel * in + k) * kLinearPanel;
+          for (int c = 0; c < kLinearPanel; ++c) row[c] = static_cast<float>(codes[c]) * s[c];
+        } else {
+          const uint8_t* codes = q.codes + (panel * in + k) * kLinearPanel / 2;
+          for (int j = 0; j < kLinearPanel / 2; ++j) {
+            const auto low = static_cast<int8_t>(static_cast<int8_t>(codes[j] << 4) >> 4);  // sign-extended nibbles
+            const auto high = static_cast<int8_t>(static_cast<int8_t>(codes[j]) >> 4);
+            row[2 * j] = static_cast<float>(low) * s[2 * j];
+            row[2 * j + 1] = static_cast<float>(high) * s[2 * j + 1];
+          }
+        }
+      }
+    }
+  }
+}
+
 // scores[j] = sum over d of q[d] kt[d, j] (kt: keys transposed, [head_dim, kv_len]), blocks of
 // 4 vectors of keys accumulated in registers.
 void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t head_dim, float* scores) {
@@ -174,6 +202,24 @@ void linear_packed(const float* x, int64_t rows, int64_t in, const float* packed
   }
 }
 
+// As linear_packed, each block of panels first dequantized into the caller's panel scratch (one
+// block: in x 64 floats, L2-sized at these widths); the tile then runs on it unchanged.
+void linear_quantized(const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out, const float* bias, float* y) {
+  static_assert(kTilePanels <= kQuantizedPanelBlock, "the panel scratch holds one block of panels");
+  const int64_t panels = (out + kLinearPanel - 1) / kLinearPanel;
+  int64_t p = 0;
+  for (; p + kTilePanels <= panels; p += kTilePanels) {
+    const int64_t first = p * kLinearPanel;
+    dequantize_panels(q, in, p, kTilePanels, q.panel_scratch);
+    panel_block<kTilePanels>(x, rows, in, q.panel_scratch, out - first, bias ? bias + first : nullptr, y + first, out);
+  }
+  for (; p < panels; ++p) {
+    const int64_t first = p * kLinearPanel;
+    dequantize_panels(q, in, p, 1, q.panel_scratch);
+    panel_block<1>(x, rows, in, q.panel_scratch, out - first, bias ? bias + first : nullptr, y + first, out);
+  }
+}
+
 // Per kv head: its keys transposed once (kt[d, j]), so a query's scores are broadcast-multiply-adds
 // over contiguous key vectors (score_j = sequential sum over d of q_d k_jd); then a max-shifted
 // softmax and the value rows accumulated.
@@ -216,8 +262,31 @@ void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed)
   }
 }
 
+void pack_quantized_linear(const uint8_t* payload, const float* scale, int64_t out, int64_t in, int bits, int64_t group, uint8_t* codes,
+                           float* scales) {
+  const int64_t groups = in / group;
+  for (int64_t first = 0; first < out; first += kLinearPanel) {
+    for (int64_t c = 0; c < kLinearPanel; ++c) {
+      const int64_t o = first + c;
+      for (int64_t g = 0; g < groups; ++g) scales[(first / kLinearPanel * groups + g) * kLinearPanel + c] = o < out ? scale[o * groups + g] : 0.0f;
+      for (int64_t k = 0; k < in; ++k) {
+        const int64_t at = (first * in + k * kLinearPanel + c);  // the code's index in panel order
+        if (bits == 8) {
+          codes[at] = o < out ? payload[o * in + k] : 0;
+          continue;
+        }
+        const uint8_t byte = o < out ? payload[(o * in + k) / 2] : 0;
+        const auto nibble = static_cast<uint8_t>(k % 2 == 0 ? byte & 0xf : byte >> 4);
+        uint8_t& dst = codes[at / 2];
+        dst = c % 2 == 0 ? static_cast<uint8_t>((dst & 0xf0) | nibble) : static_cast<uint8_t>((dst & 0x0f) | (nibble << 4));
+      }
+    }
+  }
+}
+
 void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y) {
   if (mode == Mode::kReference) return reference::linear(x, rows, in, w.plain, out, bias, y);
+  if (w.quantized.bits != 0) return fast::linear_quantized(x, rows, in, w.quantized, out, bias, y);
   fast::linear_packed(x, rows, in, w.packed, out, bias, y);
 }
 

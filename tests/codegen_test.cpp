@@ -71,6 +71,19 @@ TEST(Codegen, RealisticProportionsRuntimeIsBitIdenticalToTheInterpreter) {
   for (const char* recipe : {"fixed:3", "optimal", "adaptive:0.68"}) expect_bit_identical(work("small-opt.safetensors"), work("small-rt"), recipe, 200, seed++);
 }
 
+// Quantized linears stay quantized in the generated runtime (panel codes and scales, nothing
+// decoded at open) and still compute the interpreter's bits: int8 above, int4 groups here.
+TEST(Codegen, QuantizedLinearsStayQuantizedAndBitIdentical) {
+  int seed = 40;
+  for (const char* recipe : {"fixed:2", "optimal", "adaptive:0.68"}) expect_bit_identical(work("bundled-int4-opt.safetensors"), work("bundled-int4-rt"), recipe, 40, seed++);
+  for (const char* project : {"small-rt", "bundled-int4-rt"}) {
+    const auto bytes = test::read_bytes(work(std::string(project) + "/model.cpp"));
+    const std::string source(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+    EXPECT_NE(source.find("constexpr int64_t kDecodedFloats = 1;"), std::string::npos) << project << ": quantized weights decoded at open";
+    EXPECT_NE(source.find(".quantized = {"), std::string::npos) << project;
+  }
+}
+
 TEST(Codegen, PlainDecoderRuntimeIsBitIdenticalToTheInterpreter) {
   const auto r = run_cli("verify " + test::data_path("hf-tiny/qwen2") + " " + work("qwen2-rt") + " --random-inputs --seed 3 --seq-len 12 --atol 0 --rtol 0");
   EXPECT_EQ(r.exit_code, 0) << r.output;

@@ -2,7 +2,8 @@
 # CTest fixture for tests/codegen_test.cpp: builds the generated runtimes once for all its tests.
 #   build_projects.sh LOOPVLA CXX WORK TEST_DATA
 # WORK/bundled-*: the bundled example model (scripts/demo.sh's: tiny Qwen3-VL synth, 1 + 2x4,
-#   cross-attention sufficiency head), optimized with the default passes, built.
+#   cross-attention sufficiency head), optimized with the default passes, built; bundled-int4-*:
+#   the same loop model quantized int4:g32.
 # WORK/small-*:   a loop model with realistic proportions (the `small` synth: hidden 256, 8 layers,
 #   GQA 8:2, head_dim 64), 2 anchors + 3 shared x 4, MLP sufficiency head, int8 weights, built.
 # WORK/qwen2-rt:   the plain decoder of the tests/data/hf-tiny/qwen2 fixture (hidden states, logits).
@@ -18,6 +19,8 @@ rm -rf "$work" && mkdir -p "$work" && cd "$work"
   --chunk 8 --action-dim 7 --sufficiency-tokens 3 --sufficiency-head cross_attention --seed 7 > /dev/null
 "$loopvla" optimize bundled-loop.safetensors -o bundled-opt.safetensors > /dev/null
 "$loopvla" build bundled-opt.safetensors -o bundled-rt > /dev/null
+"$loopvla" optimize bundled-loop.safetensors -o bundled-int4-opt.safetensors --quantize int4:g32 > /dev/null
+"$loopvla" build bundled-int4-opt.safetensors -o bundled-int4-rt > /dev/null
 
 "$loopvla" synth --preset small --arch qwen3 --dtype bf16 --seed 11 -o small-hf > /dev/null
 "$loopvla" convert small-hf -o small-loop.safetensors --anchor-layers 2 --loop-layers 3 --iterations 4 --action-tokens 8 \
@@ -30,4 +33,4 @@ rm -rf "$work" && mkdir -p "$work" && cd "$work"
 # A saved input file for the tests that run the policy program directly (verify writes it).
 "$loopvla" verify bundled-opt.safetensors bundled-rt --random-inputs --seed 1 --seq-len 40 --save-inputs inputs.safetensors > /dev/null
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
-echo "built bundled-rt, small-rt and alloc_check in $work"
+echo "built bundled-rt, bundled-int4-rt, small-rt, qwen2-rt and alloc_check in $work"

@@ -28,7 +28,8 @@ constexpr int64_t kMaxSeq = 1024;
 constexpr int64_t kIterations = 4;
 constexpr int64_t kArenaBytes = 2106496;
 constexpr int64_t kScratchFloats = 17408;
-constexpr int64_t kDecodedFloats = 1;  // quantized weights, decoded at open
+constexpr int64_t kDecodedFloats = 1;  // quantized weights read as floats, decoded at open
+constexpr int64_t kPanelScratchFloats = 1;  // quantized linears' dequantized panels
 constexpr uint64_t kLayoutHash = 0x48ad4ca4dc86ac29ull;  // of the packed weights' table below
 constexpr policy_recipe kDefaultRecipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.68000000000000005};
 
@@ -127,7 +128,7 @@ const float* floats_at(const std::byte* payload, int64_t offset) { return reinte
 float* f32(std::byte* arena, int64_t offset) { return reinterpret_cast<float*>(arena + offset); }
 [[maybe_unused]] int64_t* i64(std::byte* arena, int64_t offset) { return reinterpret_cast<int64_t*>(arena + offset); }
 
-void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, Weights& w) {
+void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, [[maybe_unused]] float* panel_scratch, Weights& w) {
   w.constants_heads_sufficiency_loop_pe = floats_at(payload, 0);
   w.constants_rope0_sin = floats_at(payload, 1024);
   w.constants_rope0_cos = floats_at(payload, 33792);
@@ -217,16 +218,18 @@ loopvla::HaltingRecipe halting_recipe(const policy_recipe& r) {
 struct policy_handle {
   explicit policy_handle(const char* path)
       : file(path, kLayoutHash), arena_storage(kArenaBytes + 64), scratch(kScratchFloats), decoded(kDecodedFloats),
+        panel_scratch(kPanelScratchFloats),
         halting(halting_recipe(kDefaultRecipe), kIterations > 0 ? kIterations : 1) {
     const auto address = reinterpret_cast<uintptr_t>(arena_storage.data());
     arena = arena_storage.data() + (64 - address % 64) % 64;
-    bind_weights(file.payload(), decoded.data(), w);
+    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);
   }
   loopvla::PackedWeights file;
   std::vector<std::byte> arena_storage;
   std::byte* arena = nullptr;
   std::vector<float> scratch;
   std::vector<float> decoded;
+  std::vector<float> panel_scratch;
   Weights w;
   loopvla::HaltingState halting;
   char error[512] = "";
