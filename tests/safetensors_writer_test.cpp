@@ -47,9 +47,10 @@ TEST(SafetensorsWriter, FailedWriteLeavesNoFile) {
 // each lands at its own offset. The producer emits several MiB in odd-sized chunks.
 TEST(SafetensorsWriter, FileCopiesAndProducersLandAtTheirOffsets) {
   test::ScratchDir dir;
-  std::vector<float> a(1000), c(3);
+  std::vector<float> a(1000), c(3), e(size_t{1} << 19);  // e: 2 MiB in one chunk, written directly
   for (size_t i = 0; i < a.size(); ++i) a[i] = static_cast<float>(i) * 0.5f;
   for (size_t i = 0; i < c.size(); ++i) c[i] = -static_cast<float>(i);
+  for (size_t i = 0; i < e.size(); ++i) e[i] = static_cast<float>(i % 4099);
   write_safetensors(dir.file("source.safetensors"), {tensor_from_bytes("a", DType::kF32, {1000}, std::as_bytes(std::span(a))),
                                                      tensor_from_bytes("c", DType::kF32, {3}, std::as_bytes(std::span(c)))});
   const SafetensorsFile source(dir.file("source.safetensors"));
@@ -67,7 +68,8 @@ TEST(SafetensorsWriter, FileCopiesAndProducersLandAtTheirOffsets) {
                     {tensor_from_file("c_copied", DType::kF32, {3}, file, source.data(*source.find("c"))),
                      TensorToWrite{"b_produced", DType::kF32, {kBig}, big},
                      tensor_from_file("a_copied", DType::kF32, {1000}, file, source.data(*source.find("a"))),
-                     tensor_from_bytes("d_bytes", DType::kF32, {3}, std::as_bytes(std::span(c)))});
+                     tensor_from_bytes("d_bytes", DType::kF32, {3}, std::as_bytes(std::span(c))),
+                     tensor_from_bytes("e_big_bytes", DType::kF32, {static_cast<int64_t>(e.size())}, std::as_bytes(std::span(e)))});
   const SafetensorsFile out(dir.file("out.safetensors"));
   auto floats = [&](const char* name) {
     const auto bytes = out.data(*out.find(name));
@@ -78,6 +80,7 @@ TEST(SafetensorsWriter, FileCopiesAndProducersLandAtTheirOffsets) {
   EXPECT_EQ(floats("a_copied"), a);
   EXPECT_EQ(floats("c_copied"), c);
   EXPECT_EQ(floats("d_bytes"), c);
+  EXPECT_EQ(floats("e_big_bytes"), e);
   const auto b = floats("b_produced");
   ASSERT_EQ(static_cast<int64_t>(b.size()), kBig);
   for (int64_t i = 0; i < kBig; i += 4099) ASSERT_EQ(b[static_cast<size_t>(i)], static_cast<float>(i % 1000003)) << i;

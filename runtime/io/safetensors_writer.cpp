@@ -20,19 +20,24 @@ uint64_t byte_size_of(const TensorToWrite& t) {
   return n;
 }
 
-// Runs a producer into its reserved range [at, at + expected), in chunks of up to 1 MiB.
-void produce_at(const AtomicFile& out, uint64_t at, const TensorToWrite& t, uint64_t expected) {
-  constexpr size_t kChunk = size_t{1} << 20;
-  std::vector<std::byte> buffer;
+// Runs a producer into its reserved range [at, at + expected): small chunks gathered in `buffer`
+// (reused across tensors, so its pages are faulted in once), large ones written directly.
+void produce_at(const AtomicFile& out, uint64_t at, const TensorToWrite& t, uint64_t expected, std::vector<std::byte>& buffer) {
+  constexpr size_t kGather = size_t{1} << 20;
   uint64_t emitted = 0;
+  auto write = [&](std::span<const std::byte> bytes) {
+    if (emitted + bytes.size() > expected) throw std::logic_error("write_safetensors: producer of '" + t.name + "' emitted too many bytes");
+    out.write_at(at + emitted, bytes);
+    emitted += bytes.size();
+  };
   auto flush = [&] {
-    if (emitted + buffer.size() > expected) throw std::logic_error("write_safetensors: producer of '" + t.name + "' emitted too many bytes");
-    out.write_at(at + emitted, buffer);
-    emitted += buffer.size();
+    write(buffer);
     buffer.clear();
   };
+  buffer.clear();
   t.produce([&](std::span<const std::byte> chunk) {
-    if (buffer.size() + chunk.size() > kChunk) flush();
+    if (buffer.size() + chunk.size() > kGather) flush();
+    if (chunk.size() >= kGather) return write(chunk);
     buffer.insert(buffer.end(), chunk.begin(), chunk.end());
   });
   flush();
@@ -87,8 +92,9 @@ void write_safetensors(const std::string& path, std::vector<TensorToWrite> tenso
   // producers (seeded initializations, converted values) compute on another, so on two cores
   // generating hundreds of MB of values hides behind the copy.
   auto produce_all = [&] {
+    std::vector<std::byte> buffer;
     for (size_t i = 0; i < tensors.size(); ++i) {
-      if (tensors[i].source_file == nullptr) produce_at(out, at[i], tensors[i], byte_size_of(tensors[i]));
+      if (tensors[i].source_file == nullptr) produce_at(out, at[i], tensors[i], byte_size_of(tensors[i]), buffer);
     }
   };
   std::exception_ptr producer_error;
