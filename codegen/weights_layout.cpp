@@ -44,17 +44,18 @@ const char* layout_name(Layout l) {
   return "?";
 }
 
-// The codes or the scales of a quantized linear weight in panel order.
+// The codes or the scales of a quantized linear weight in panel order (only the one asked for).
 std::vector<std::byte> quantized_panel_bytes(const Graph& g, const PackedEntry& e) {
   const QuantizedSource& q = e.quantized;
-  const std::span<const std::byte> payload = resident_bytes(*g.find_weight(q.payload));
+  const auto* payload = reinterpret_cast<const uint8_t*>(resident_bytes(*g.find_weight(q.payload)).data());
   const std::vector<float> scale = weight_floats(*g.find_weight(q.scale));
-  std::vector<uint8_t> codes(static_cast<size_t>(kernels::quantized_panel_code_bytes(q.rows, q.cols, q.bits)));
-  std::vector<float> scales(static_cast<size_t>(kernels::quantized_panel_scale_floats(q.rows, q.cols, q.group)));
-  kernels::pack_quantized_linear(reinterpret_cast<const uint8_t*>(payload.data()), scale.data(), q.rows, q.cols, q.bits, q.group, codes.data(),
-                                 scales.data());
-  const auto bytes = e.layout == Layout::kQuantizedCodes ? std::as_bytes(std::span(codes)) : std::as_bytes(std::span(scales));
-  return {bytes.begin(), bytes.end()};
+  std::vector<std::byte> out(static_cast<size_t>(e.bytes));
+  if (e.layout == Layout::kQuantizedCodes) {
+    kernels::pack_quantized_linear(payload, scale.data(), q.rows, q.cols, q.bits, q.group, reinterpret_cast<uint8_t*>(out.data()), nullptr);
+  } else {
+    kernels::pack_quantized_linear(payload, scale.data(), q.rows, q.cols, q.bits, q.group, nullptr, reinterpret_cast<float*>(out.data()));
+  }
+  return out;
 }
 
 

@@ -42,6 +42,7 @@ void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed)
 
 // Quantized panels from the quantize pass's payload (int8: u8[out, in]; int4: u8[out, in / 2],
 // low nibble = even column) and scales f32[out, in / group]; padded outputs get code 0, scale 0.
+// Either output may be null when only the other is wanted.
 inline constexpr int64_t kQuantizedPanelBlock = 2;  // panels dequantized together (at most)
 inline int64_t quantized_panel_code_bytes(int64_t out, int64_t in, int bits) { return packed_linear_floats(out, in) * bits / 8; }
 inline int64_t quantized_panel_scale_floats(int64_t out, int64_t in, int64_t group) { return packed_linear_floats(out, in) / group; }

@@ -268,7 +268,10 @@ void pack_quantized_linear(const uint8_t* payload, const float* scale, int64_t o
   for (int64_t first = 0; first < out; first += kLinearPanel) {
     for (int64_t c = 0; c < kLinearPanel; ++c) {
       const int64_t o = first + c;
-      for (int64_t g = 0; g < groups; ++g) scales[(first / kLinearPanel * groups + g) * kLinearPanel + c] = o < out ? scale[o * groups + g] : 0.0f;
+      if (scales != nullptr) {
+        for (int64_t g = 0; g < groups; ++g) scales[(first / kLinearPanel * groups + g) * kLinearPanel + c] = o < out ? scale[o * groups + g] : 0.0f;
+      }
+      if (codes == nullptr) continue;
       for (int64_t k = 0; k < in; ++k) {
         const int64_t at = (first * in + k * kLinearPanel + c);  // the code's index in panel order
         if (bits == 8) {

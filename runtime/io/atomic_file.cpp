@@ -70,8 +70,6 @@ uint64_t AtomicFile::reserve(uint64_t size) {
   return at;
 }
 
-void AtomicFile::copy_from(const MappedFile& source, uint64_t offset, uint64_t size) { copy_at(reserve(size), source, offset, size); }
-
 void AtomicFile::copy_at(uint64_t at, const MappedFile& source, uint64_t offset, uint64_t size) const {
   auto in_offset = static_cast<loff_t>(offset);
   auto out_offset = static_cast<loff_t>(at);

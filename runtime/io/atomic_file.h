@@ -21,10 +21,6 @@ class AtomicFile {
   // Appending (buffered).
   void write(std::span<const std::byte> bytes);
   void write(std::string_view text);
-  // Appends bytes [offset, offset + size) of `source` without passing them through user memory
-  // (see copy_at).
-  void copy_from(const MappedFile& source, uint64_t offset, uint64_t size);
-  uint64_t bytes_written() const { return written_; }
   // Reserves `size` bytes at the end for positional writes and returns where they start.
   uint64_t reserve(uint64_t size);
 

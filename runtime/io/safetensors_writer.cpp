@@ -9,16 +9,13 @@
 
 #include "runtime/io/atomic_file.h"
 #include "runtime/error.h"
+#include "runtime/host_tensor.h"
 #include "runtime/mapped_file.h"
 
 namespace loopvla {
 namespace {
 
-uint64_t byte_size_of(const TensorToWrite& t) {
-  uint64_t n = dtype_size(t.dtype);
-  for (int64_t d : t.shape) n *= static_cast<uint64_t>(d);
-  return n;
-}
+uint64_t byte_size_of(const TensorToWrite& t) { return static_cast<uint64_t>(element_count(t.shape)) * dtype_size(t.dtype); }
 
 // Runs a producer into its reserved range [at, at + expected): small chunks gathered in `buffer`
 // (reused across tensors, so its pages are faulted in once), large ones written directly.

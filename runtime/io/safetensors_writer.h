@@ -21,7 +21,7 @@ struct TensorToWrite {
   DType dtype = DType::kF32;
   std::vector<int64_t> shape;
   BytesProducer produce;  // must emit exactly product(shape) * dtype_size bytes
-  // Alternatively the bytes are a range of a file: copied kernel-side (see AtomicFile::copy_from).
+  // Alternatively the bytes are a range of a file: copied kernel-side (see AtomicFile::copy_at).
   const MappedFile* source_file = nullptr;
   uint64_t source_offset = 0;
 };
