@@ -42,13 +42,16 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Ceres 2 REQUIRED)
 
-# Folders depend one way: cli -> {codegen, passes, importer} -> graph -> runtime.
+# Folders depend one way: cli -> pipeline -> {codegen, passes, importer, verify} -> interpreter
+# -> graph -> runtime. Nothing includes from a folder above its own.
 add_subdirectory(runtime)
 add_subdirectory(graph)
+add_subdirectory(interpreter)
 add_subdirectory(passes)
 add_subdirectory(importer)
 add_subdirectory(codegen)
 add_subdirectory(verify)
+add_subdirectory(pipeline)
 add_subdirectory(cli)
 
 if(LOOPVLA_TESTS)

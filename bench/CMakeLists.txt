@@ -1,10 +1,10 @@
 find_package(benchmark REQUIRED)
 
 add_executable(bench_interpreter bench_interpreter.cpp)
-target_link_libraries(bench_interpreter PRIVATE loopvla_importer loopvla_interpreter benchmark::benchmark)
+target_link_libraries(bench_interpreter PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter benchmark::benchmark)
 
 add_executable(bench_optimize bench_optimize.cpp)
-target_link_libraries(bench_optimize PRIVATE loopvla_importer loopvla_interpreter benchmark::benchmark)
+target_link_libraries(bench_optimize PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter benchmark::benchmark)
 
 # Eigen is only the baseline here: the runtime's own GEMM does not use it.
 add_executable(bench_gemm bench_gemm.cpp)

@@ -6,9 +6,10 @@
 #include <filesystem>
 #include <iostream>
 
+#include "interpreter/model_inputs.h"
 #include "importer/model_loader.h"
-#include "importer/synth.h"
-#include "runtime/interpreter/interpreter.h"
+#include "pipeline/synth.h"
+#include "interpreter/interpreter.h"
 #include "runtime/random.h"
 
 namespace {

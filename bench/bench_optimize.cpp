@@ -7,12 +7,13 @@
 #include <iostream>
 #include <map>
 
-#include "importer/convert.h"
+#include "interpreter/model_inputs.h"
+#include "pipeline/convert.h"
 #include "importer/model_loader.h"
-#include "importer/optimize.h"
-#include "importer/synth.h"
+#include "pipeline/optimize.h"
+#include "pipeline/synth.h"
 #include "passes/memory_plan.h"
-#include "runtime/interpreter/interpreter.h"
+#include "interpreter/interpreter.h"
 #include "runtime/random.h"
 
 namespace {

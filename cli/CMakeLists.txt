@@ -9,4 +9,4 @@ add_executable(loopvla
   cmd_verify.cpp
   flag_lists.cpp
 )
-target_link_libraries(loopvla PRIVATE loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify loopvla_codegen CLI11::CLI11)
+target_link_libraries(loopvla PRIVATE loopvla_pipeline loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify loopvla_codegen CLI11::CLI11)

@@ -4,7 +4,7 @@
 
 #include "cli/commands.h"
 #include "cli/flag_lists.h"
-#include "importer/convert.h"
+#include "pipeline/convert.h"
 #include "runtime/error.h"
 
 namespace loopvla::cli {

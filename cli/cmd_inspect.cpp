@@ -2,7 +2,7 @@
 #include <memory>
 
 #include "cli/commands.h"
-#include "importer/inspect.h"
+#include "pipeline/inspect.h"
 
 namespace loopvla::cli {
 

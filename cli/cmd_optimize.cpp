@@ -2,7 +2,7 @@
 #include <memory>
 
 #include "cli/commands.h"
-#include "importer/optimize.h"
+#include "pipeline/optimize.h"
 #include "runtime/error.h"
 
 namespace loopvla::cli {

@@ -2,6 +2,7 @@
 #include <memory>
 #include <sstream>
 
+#include "interpreter/model_inputs.h"
 #include "cli/commands.h"
 #include "cli/flag_lists.h"
 #include "graph/text_format.h"
@@ -9,7 +10,7 @@
 #include "passes/pass_manager.h"
 #include "runtime/io/tensor_io.h"
 #include "runtime/error.h"
-#include "runtime/interpreter/interpreter.h"
+#include "interpreter/interpreter.h"
 
 namespace loopvla::cli {
 namespace {

@@ -2,7 +2,7 @@
 #include <memory>
 
 #include "cli/commands.h"
-#include "importer/synth.h"
+#include "pipeline/synth.h"
 #include "runtime/error.h"
 
 namespace loopvla::cli {

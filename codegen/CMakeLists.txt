@@ -1,14 +1,9 @@
-# The runtime sources every generated project compiles, embedded into loopvla at build time.
-set(LOOPVLA_EMBEDDED_RUNTIME
-  runtime/dtype.cpp runtime/dtype.h runtime/error.h runtime/halting.cpp runtime/halting.h
-  runtime/host_tensor.cpp runtime/host_tensor.h runtime/kernels.h runtime/kernels_impl.h
-  runtime/kernels_elementwise.cpp runtime/kernels_fast.cpp runtime/kernels_reference.cpp runtime/kernels_rope.cpp
-  runtime/kernels_rows.cpp runtime/mapped_file.cpp runtime/mapped_file.h runtime/packed_weights.cpp
-  runtime/packed_weights.h runtime/policy_main.cpp runtime/positions.cpp runtime/positions.h
-  runtime/io/atomic_file.cpp runtime/io/atomic_file.h runtime/io/byte_sink.h runtime/io/safetensors.cpp runtime/io/safetensors.h
-  runtime/io/safetensors_writer.cpp runtime/io/safetensors_writer.h runtime/io/tensor_io.cpp runtime/io/tensor_io.h
-  runtime/io/utf8.cpp runtime/io/utf8.h
-)
+# The runtime sources every generated project compiles (runtime/sources.cmake), embedded into
+# loopvla at build time.
+set(LOOPVLA_EMBEDDED_RUNTIME "")
+foreach(relative ${LOOPVLA_RUNTIME_ALL_FILES})
+  list(APPEND LOOPVLA_EMBEDDED_RUNTIME runtime/${relative})
+endforeach()
 set(embedded_dependencies ${CMAKE_CURRENT_SOURCE_DIR}/embed_sources.cmake)
 foreach(relative ${LOOPVLA_EMBEDDED_RUNTIME})
   list(APPEND embedded_dependencies ${PROJECT_SOURCE_DIR}/${relative})
@@ -28,7 +23,7 @@ add_library(loopvla_codegen
   weights_layout.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_runtime.cpp
 )
-target_link_libraries(loopvla_codegen PUBLIC loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime)
+target_link_libraries(loopvla_codegen PUBLIC loopvla_interpreter loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime)
 string(REPLACE ";" " " kernel_options "${LOOPVLA_KERNEL_OPTIONS}")
 string(REPLACE ";" " " fast_kernel_options "${LOOPVLA_FAST_KERNEL_OPTIONS}")
 target_compile_definitions(loopvla_codegen PRIVATE

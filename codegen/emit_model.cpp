@@ -9,6 +9,7 @@
 
 #include "codegen/source_text.h"
 #include "graph/constants.h"
+#include "interpreter/kernel_params.h"
 #include "passes/memory_plan.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"

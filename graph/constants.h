@@ -1,4 +1,4 @@
-// Helpers passes share when they create constants or read rope attributes.
+// The one helper passes use to create constants.
 #pragma once
 
 #include <memory>
@@ -7,7 +7,6 @@
 #include <vector>
 
 #include "graph/ir.h"
-#include "runtime/kernels.h"
 
 namespace loopvla {
 
@@ -21,8 +20,5 @@ ValueId add_constant(Graph& graph, const std::string& name, DType dtype, std::ve
   const auto bytes = std::as_bytes(std::span<const T>(*data));
   return add_constant(graph, name, dtype, std::move(shape), bytes, std::move(data));
 }
-
-// The rope op's attributes as kernel parameters (mrope_section included when present).
-kernels::RopeParams rope_params_of(const Node& rope, int64_t head_dim);
 
 }  // namespace loopvla

@@ -7,10 +7,11 @@ add_library(loopvla_passes
   fusion.cpp
   fusion_norm.cpp
   calibrate.cpp
+  calibration_inputs.cpp
   quantize.cpp
   loop_spec.cpp
   loopvla_passes.cpp
   memory_plan.cpp
   pass_manager.cpp
 )
-target_link_libraries(loopvla_passes PUBLIC loopvla_graph loopvla_runtime PRIVATE Eigen3::Eigen Ceres::ceres)
+target_link_libraries(loopvla_passes PUBLIC loopvla_interpreter loopvla_graph loopvla_runtime_io loopvla_runtime PRIVATE Eigen3::Eigen Ceres::ceres)

@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "graph/constants.h"
+#include "interpreter/kernel_params.h"
 #include "passes/passes.h"
 #include "runtime/kernels.h"
 

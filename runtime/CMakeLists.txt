@@ -1,23 +1,17 @@
-# The runtime: kernels and halting logic (what generated runtimes link), plus the file readers
-# both sides share. LOOPVLA_KERNEL_SOURCES is also the list codegen copies into generated projects.
-set(LOOPVLA_KERNEL_SOURCES
-  kernels_elementwise.cpp
-  kernels_fast.cpp
-  kernels_reference.cpp
-  kernels_rope.cpp
-  kernels_rows.cpp
-)
+# The runtime: exactly what a generated project compiles (runtime/sources.cmake lists it). Kernels,
+# halting, packed weights and host tensors in loopvla_runtime; file I/O in loopvla_runtime_io.
+include(${CMAKE_CURRENT_SOURCE_DIR}/sources.cmake)
+
 add_library(loopvla_runtime
-  ${LOOPVLA_KERNEL_SOURCES}
-  dtype.cpp
-  halting.cpp
-  host_tensor.cpp
-  mapped_file.cpp
-  packed_weights.cpp
-  positions.cpp
+  ${LOOPVLA_RUNTIME_KERNELS}
+  ${LOOPVLA_RUNTIME_POLICY_SOURCES}
+  ${LOOPVLA_RUNTIME_HOST_SOURCES}
 )
 target_include_directories(loopvla_runtime PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(loopvla_runtime PUBLIC Threads::Threads)
+
+add_library(loopvla_runtime_io ${LOOPVLA_RUNTIME_IO_SOURCES})
+target_link_libraries(loopvla_runtime_io PUBLIC loopvla_runtime nlohmann_json::nlohmann_json)
 
 # Kernel arithmetic must not depend on the build type: generated runtimes compile these same files
 # with these same options (codegen/project.cpp), and the interpreter and the generated binary must
@@ -25,7 +19,7 @@ target_link_libraries(loopvla_runtime PUBLIC Threads::Threads)
 set(LOOPVLA_KERNEL_OPTIONS -O3 -ffp-contract=fast)
 set(LOOPVLA_FAST_KERNEL_OPTIONS ${LOOPVLA_KERNEL_OPTIONS})
 
-# Only kernels_fast.cpp is compiled for the build machine's ISA (AVX2/FMA, AVX-512 where present),
+# Only the ISA kernels are compiled for the build machine's ISA (AVX2/FMA, AVX-512 where present),
 # so wider instructions cannot leak into the rest of the program through shared inline or template
 # instances. Builds happen on the machine that runs them (scripts/build.sh); turn this off to build
 # a binary for another CPU.
@@ -36,15 +30,8 @@ if(LOOPVLA_NATIVE_KERNELS)
     list(APPEND LOOPVLA_FAST_KERNEL_OPTIONS -march=native)
   endif()
 endif()
-foreach(source ${LOOPVLA_KERNEL_SOURCES})
-  if(source STREQUAL "kernels_fast.cpp")
-    set_source_files_properties(${source} PROPERTIES COMPILE_OPTIONS "${LOOPVLA_FAST_KERNEL_OPTIONS}")
-  else()
-    set_source_files_properties(${source} PROPERTIES COMPILE_OPTIONS "${LOOPVLA_KERNEL_OPTIONS}")
-  endif()
-endforeach()
+set_source_files_properties(${LOOPVLA_RUNTIME_PORTABLE_KERNELS} PROPERTIES COMPILE_OPTIONS "${LOOPVLA_KERNEL_OPTIONS}")
+set_source_files_properties(${LOOPVLA_RUNTIME_ISA_KERNELS} PROPERTIES COMPILE_OPTIONS "${LOOPVLA_FAST_KERNEL_OPTIONS}")
 set(LOOPVLA_KERNEL_OPTIONS "${LOOPVLA_KERNEL_OPTIONS}" PARENT_SCOPE)
 set(LOOPVLA_FAST_KERNEL_OPTIONS "${LOOPVLA_FAST_KERNEL_OPTIONS}" PARENT_SCOPE)
-
-add_subdirectory(io)
-add_subdirectory(interpreter)
+set(LOOPVLA_RUNTIME_ALL_FILES "${LOOPVLA_RUNTIME_ALL_FILES}" PARENT_SCOPE)

@@ -2,7 +2,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 add_library(loopvla_test_util STATIC test_util.cpp)
-target_link_libraries(loopvla_test_util PUBLIC loopvla_importer loopvla_passes loopvla_interpreter GTest::gtest)
+target_link_libraries(loopvla_test_util PUBLIC loopvla_pipeline loopvla_importer loopvla_passes loopvla_interpreter GTest::gtest)
 target_compile_definitions(loopvla_test_util PUBLIC
   LOOPVLA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
   LOOPVLA_CLI="$<TARGET_FILE:loopvla>")

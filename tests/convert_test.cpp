@@ -4,20 +4,21 @@
 #include <cstring>
 #include <filesystem>
 
+#include "interpreter/model_inputs.h"
 #include "graph/builder.h"
 #include "graph/verifier.h"
 #include "importer/checkpoint.h"
-#include "importer/convert.h"
+#include "pipeline/convert.h"
 #include "importer/decoder_graph.h"
 #include "importer/head_weights.h"
-#include "importer/inspect.h"
+#include "pipeline/inspect.h"
 #include "importer/model_loader.h"
-#include "importer/synth.h"
+#include "pipeline/synth.h"
 #include "runtime/io/tensor_io.h"
 #include "graph/text_format.h"
 #include "runtime/io/safetensors.h"
 #include "runtime/error.h"
-#include "runtime/interpreter/interpreter.h"
+#include "interpreter/interpreter.h"
 #include "tests/test_util.h"
 
 namespace loopvla {

@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "importer/checkpoint.h"
-#include "importer/inspect.h"
+#include "pipeline/inspect.h"
 #include "runtime/error.h"
 #include "tests/test_util.h"
 

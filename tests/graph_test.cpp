@@ -1,17 +1,18 @@
 // The IR: text round trips, the verifier's rules, loops in the interpreter, DCE.
 #include <gtest/gtest.h>
 
+#include "interpreter/model_inputs.h"
 #include "graph/builder.h"
 #include "graph/text_format.h"
 #include "graph/verifier.h"
 #include "importer/decoder_graph.h"
 #include "importer/model_loader.h"
-#include "importer/synth.h"
+#include "pipeline/synth.h"
 #include "passes/pass_manager.h"
 #include "passes/memory_plan.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
-#include "runtime/interpreter/interpreter.h"
+#include "interpreter/interpreter.h"
 #include "tests/test_util.h"
 
 namespace loopvla {

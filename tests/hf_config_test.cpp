@@ -1,7 +1,7 @@
 #include <gtest/gtest.h>
 
 #include "importer/hf_config.h"
-#include "importer/synth.h"
+#include "pipeline/synth.h"
 #include "runtime/error.h"
 
 namespace loopvla {

@@ -3,7 +3,7 @@
 #include <filesystem>
 
 #include "importer/checkpoint.h"
-#include "importer/synth.h"
+#include "pipeline/synth.h"
 #include "runtime/error.h"
 #include "tests/test_util.h"
 

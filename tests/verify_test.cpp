@@ -9,7 +9,7 @@
 
 #include "runtime/io/safetensors.h"
 #include "runtime/io/safetensors_writer.h"
-#include "importer/synth.h"
+#include "pipeline/synth.h"
 #include "runtime/dtype.h"
 #include "tests/test_util.h"
 #include "verify/compare.h"

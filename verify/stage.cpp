@@ -9,6 +9,7 @@
 
 #include "codegen/codegen.h"
 #include "importer/model_loader.h"
+#include "interpreter/model_inputs.h"
 #include "runtime/error.h"
 #include "runtime/io/tensor_io.h"
 

@@ -7,7 +7,7 @@
 #include <string>
 
 #include "graph/ir.h"
-#include "runtime/interpreter/interpreter.h"
+#include "interpreter/interpreter.h"
 
 namespace loopvla {
 

@@ -8,7 +8,7 @@
 #include "importer/model_loader.h"
 #include "runtime/io/tensor_io.h"
 #include "runtime/error.h"
-#include "runtime/interpreter/interpreter.h"
+#include "interpreter/interpreter.h"
 #include "runtime/random.h"
 #include "verify/plot.h"
 #include "verify/stage.h"

@@ -1,4 +1,4 @@
-#include "importer/convert.h"
+#include "pipeline/convert.h"
 
 #include <algorithm>
 #include <memory>

@@ -1,4 +1,4 @@
-#include "runtime/interpreter/interpreter.h"
+#include "interpreter/interpreter.h"
 
 #include <cmath>
 #include <cstring>
@@ -8,6 +8,7 @@
 #include <set>
 
 #include "graph/constants.h"
+#include "interpreter/kernel_params.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"
 

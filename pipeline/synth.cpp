@@ -1,4 +1,4 @@
-#include "importer/synth.h"
+#include "pipeline/synth.h"
 
 #include <cmath>
 #include <cstring>

@@ -3,7 +3,7 @@
 #include <limits>
 #include <vector>
 
-#include "runtime/kernels_impl.h"
+#include "runtime/kernels/internal.h"
 
 namespace loopvla::kernels::reference {
 

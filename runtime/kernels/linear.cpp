@@ -1,34 +1,18 @@
-// Fast kernels: a register-tiled GEMM and an attention over transposed keys, written with GCC/Clang vector
-// extensions so the compiler maps them onto the ISA this file is built for (AVX-512, AVX2/FMA or
-// SSE). They never allocate: generated runtimes call them inside a step that must not touch the
-// heap, and the interpreter calls the very same functions, which is what makes the two
-// bit-identical.
-//
-// `linear` reads weights packed once (pack_linear_weights: panels of kLinearPanel outputs, k-major)
-// so its inner loop is a broadcast-multiply-add over contiguous weight rows.
+// The fast GEMM: a register-tiled product over weights packed once (pack_linear_weights: panels of
+// kLinearPanel outputs, k-major) so the inner loop is a broadcast-multiply-add over contiguous
+// weight rows; quantized weights are dequantized a block of panels at a time into the same layout.
+// Written with vector extensions (runtime/kernels/simd.h) for the ISA this file is built for. It
+// never allocates: generated runtimes call it inside a step that must not touch the heap, and the
+// interpreter calls the very same function, which is what makes the two bit-identical.
 #include <algorithm>
-#include <cmath>
 #include <cstring>
-#include <limits>
 
-#include "runtime/kernels_impl.h"
+#include "runtime/kernels/internal.h"
+#include "runtime/kernels/simd.h"
 
 namespace loopvla::kernels {
 namespace fast {
 namespace {
-
-#if defined(__AVX512F__)
-constexpr int kLanes = 16;
-#else
-constexpr int kLanes = 8;
-#endif
-using Vec = float __attribute__((vector_size(kLanes * sizeof(float))));
-
-inline Vec load(const float* p) {
-  Vec v;
-  std::memcpy(&v, p, sizeof v);
-  return v;
-}
 
 // Register tile: R rows x P panels, as many accumulators as the ISA has registers for.
 #if defined(__AVX512F__)
@@ -106,85 +90,6 @@ void dequantize_panels(const QuantizedPanels& q, int64_t in, int64_t first, int 
   }
 }
 
-// scores[j] = sum over d of q[d] kt[d, j] (kt: keys transposed, [head_dim, kv_len]), blocks of
-// 4 vectors of keys accumulated in registers.
-void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t head_dim, float* scores) {
-  int64_t j = 0;
-  for (; j + 4 * kLanes <= kv_len; j += 4 * kLanes) {
-    Vec acc[4] = {};
-    for (int64_t d = 0; d < head_dim; ++d) {
-      const float qd = q[d];
-      for (int b = 0; b < 4; ++b) acc[b] += qd * load(kt + d * kv_len + j + b * kLanes);
-    }
-    std::memcpy(scores + j, acc, sizeof acc);
-  }
-  for (; j < kv_len; ++j) {
-    float sum = 0;
-    for (int64_t d = 0; d < head_dim; ++d) sum += q[d] * kt[d * kv_len + j];
-    scores[j] = sum;
-  }
-}
-
-// e^x for x <= 0 (softmax after the max shift), branch-free so loops over it vectorize: x = n ln2 + r
-// with |r| <= ln2 / 2, e^r by a degree-6 polynomial (Taylor, within 2 float ulps on that range),
-// times 2^n built in the exponent bits. Below -87 the result is 2^-126 (e^x is below float's
-// normal range there); NaN stays NaN (an overflowed score must not turn into a weight).
-inline float exp_approx(float input) {
-  const float x = input > -87.0f ? input : -87.0f;  // NaN takes the clamp, then is restored below
-  const float n = std::nearbyint(x * 1.44269504088896341f);
-  const float r = x - n * 0.693145751953125f - n * 1.428606765330187e-06f;  // ln2 in two parts
-  float p = 1.0f / 720.0f;
-  p = p * r + 1.0f / 120.0f;
-  p = p * r + 1.0f / 24.0f;
-  p = p * r + 1.0f / 6.0f;
-  p = p * r + 0.5f;
-  p = p * r + 1.0f;
-  p = p * r + 1.0f;
-  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
-  float scale;
-  std::memcpy(&scale, &bits, sizeof scale);
-  return input == input ? p * scale : input;
-}
-
-// scores[j] *= scale where query t may see key j, else -inf (the mask's cases as plain loops, so
-// the common ones vectorize).
-void apply_mask(const AttentionMask& mask, int64_t t, int64_t kv_len, float scale, float* scores) {
-  constexpr float kMasked = -std::numeric_limits<float>::infinity();
-  if (mask.kind == MaskKind::kStructured) {
-    for (int64_t j = 0; j < kv_len; ++j) scores[j] = mask_allows(mask, t, j) ? scores[j] * scale : kMasked;
-    return;
-  }
-  const int64_t visible = mask.kind == MaskKind::kCausal ? std::min(kv_len, t + 1) : kv_len;
-  for (int64_t j = 0; j < visible; ++j) scores[j] *= scale;
-  for (int64_t j = visible; j < kv_len; ++j) scores[j] = kMasked;
-}
-
-// out[v_dim] = inv_total * sum over j of p[j] v[j * v_stride ..]: in registers when the row fits
-// eight vectors, keys with p = 0 (masked) skipped.
-void weighted_values(const float* p, const float* v, int64_t v_stride, int64_t kv_len, int64_t v_dim, float inv_total, float* out) {
-  constexpr int kMaxVecs = 8;
-  if (v_dim % kLanes == 0 && v_dim <= kMaxVecs * kLanes) {
-    const int64_t vecs = v_dim / kLanes;
-    Vec acc[kMaxVecs] = {};
-    for (int64_t j = 0; j < kv_len; ++j) {
-      if (p[j] == 0.0f) continue;
-      const float* vj = v + j * v_stride;
-      for (int64_t b = 0; b < vecs; ++b) acc[b] += p[j] * load(vj + b * kLanes);
-    }
-    for (int64_t b = 0; b < vecs; ++b) {
-      const Vec scaled = acc[b] * inv_total;
-      std::memcpy(out + b * kLanes, &scaled, sizeof scaled);
-    }
-    return;
-  }
-  std::fill(out, out + v_dim, 0.0f);
-  for (int64_t j = 0; j < kv_len; ++j) {
-    if (p[j] == 0.0f) continue;
-    for (int64_t d = 0; d < v_dim; ++d) out[d] += p[j] * v[j * v_stride + d];
-  }
-  for (int64_t d = 0; d < v_dim; ++d) out[d] *= inv_total;
-}
-
 }  // namespace
 
 void linear_packed(const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias, float* y) {
@@ -217,37 +122,6 @@ void linear_quantized(const float* x, int64_t rows, int64_t in, const QuantizedP
     const int64_t first = p * kLinearPanel;
     dequantize_panels(q, in, p, 1, q.panel_scratch);
     panel_block<1>(x, rows, in, q.panel_scratch, out - first, bias ? bias + first : nullptr, y + first, out);
-  }
-}
-
-// Per kv head: its keys transposed once (kt[d, j]), so a query's scores are broadcast-multiply-adds
-// over contiguous key vectors (score_j = sequential sum over d of q_d k_jd); then a max-shifted
-// softmax and the value rows accumulated.
-void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
-               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch) {
-  const int64_t group = q_heads / kv_heads;
-  float* const scores = scratch;
-  float* const kt = scratch + kv_len;
-  for (int64_t kvh = 0; kvh < kv_heads; ++kvh) {
-    for (int64_t j = 0; j < kv_len; ++j) {
-      const float* kj = k + (j * kv_heads + kvh) * head_dim;
-      for (int64_t d = 0; d < head_dim; ++d) kt[d * kv_len + j] = kj[d];
-    }
-    for (int64_t h = kvh * group; h < (kvh + 1) * group; ++h) {
-      for (int64_t t = 0; t < q_len; ++t) {
-        const float* qt = q + (t * q_heads + h) * head_dim;
-        key_scores(qt, kt, kv_len, head_dim, scores);
-        apply_mask(mask, t, kv_len, scale, scores);
-        float max_score = -std::numeric_limits<float>::infinity();
-        for (int64_t j = 0; j < kv_len; ++j) max_score = std::max(max_score, scores[j]);
-        float total = 0;
-        for (int64_t j = 0; j < kv_len; ++j) {
-          scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
-          total += scores[j];
-        }
-        weighted_values(scores, v + kvh * v_dim, kv_heads * v_dim, kv_len, v_dim, 1.0f / total, out + (t * q_heads + h) * v_dim);
-      }
-    }
   }
 }
 
@@ -291,14 +165,6 @@ void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWei
   if (mode == Mode::kReference) return reference::linear(x, rows, in, w.plain, out, bias, y);
   if (w.quantized.bits != 0) return fast::linear_quantized(x, rows, in, w.quantized, out, bias, y);
   fast::linear_packed(x, rows, in, w.packed, out, bias, y);
-}
-
-void attention(Mode mode, const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
-               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch) {
-  if (mode == Mode::kReference) {
-    return reference::attention(q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out);
-  }
-  fast::attention(q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out, scratch);
 }
 
 }  // namespace loopvla::kernels

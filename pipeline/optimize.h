@@ -21,14 +21,6 @@ struct OptimizeOptions {
   std::string calibration;     // int4: a safetensors file of calibration inputs (see gather_activations)
 };
 
-// Runs the float graph on every calibration sample and collects, per weight the quantizer would
-// quantize, the rows of its linear's input over every execution (every loop iteration: the
-// shared weights see all of them), at most `max_rows` per weight (evenly strided). The file holds
-// `input_ids` [samples, S] (or [S]) and optionally anything else the model takes per sample with
-// a leading samples dimension.
-std::map<std::string, Activations> gather_activations(Graph& graph, const std::string& calibration_path, const QuantizeOptions& options,
-                                                      int64_t max_rows = 4096);
-
 // Parses "none", "int8", "int4:g32" (g 32/64/128) into the options. Throws InputError.
 void parse_quantize_flag(const std::string& flag, QuantizeOptions& options);
 

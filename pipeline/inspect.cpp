@@ -1,4 +1,4 @@
-#include "importer/inspect.h"
+#include "pipeline/inspect.h"
 
 #include <filesystem>
 #include <map>

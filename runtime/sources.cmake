@@ -1,0 +1,63 @@
+# The runtime's source files, listed once. runtime/CMakeLists.txt builds loopvla's own runtime
+# libraries from these lists and every generated project's CMakeLists.txt includes this same file
+# (codegen embeds the files named here), so adding a runtime source edits only this file.
+# Paths are relative to runtime/.
+
+# Kernels compiled for the target ISA (LOOPVLA_FAST_KERNEL_OPTIONS: the vector paths).
+set(LOOPVLA_RUNTIME_ISA_KERNELS
+  kernels/attention.cpp
+  kernels/linear.cpp
+)
+# Kernels compiled portably (LOOPVLA_KERNEL_OPTIONS).
+set(LOOPVLA_RUNTIME_PORTABLE_KERNELS
+  kernels/elementwise.cpp
+  kernels/reference.cpp
+  kernels/rope.cpp
+  kernels/rows.cpp
+)
+# libpolicy.a beyond the kernels: what policy_step needs at run time.
+set(LOOPVLA_RUNTIME_POLICY_SOURCES
+  halting.cpp
+  mapped_file.cpp
+  packed_weights.cpp
+)
+# Host tensors and position ids: the policy program and loopvla itself.
+set(LOOPVLA_RUNTIME_HOST_SOURCES
+  dtype.cpp
+  host_tensor.cpp
+  positions.cpp
+)
+# Safetensors files read without trusting them, atomic writes, the run/verify tensor files.
+set(LOOPVLA_RUNTIME_IO_SOURCES
+  io/atomic_file.cpp
+  io/safetensors.cpp
+  io/safetensors_writer.cpp
+  io/tensor_io.cpp
+  io/utf8.cpp
+)
+# The generated policy program's main (built only in generated projects).
+set(LOOPVLA_RUNTIME_PROGRAM_SOURCES
+  policy_main.cpp
+)
+set(LOOPVLA_RUNTIME_HEADERS
+  dtype.h
+  error.h
+  halting.h
+  host_tensor.h
+  kernels.h
+  kernels/internal.h
+  kernels/simd.h
+  mapped_file.h
+  packed_weights.h
+  positions.h
+  io/atomic_file.h
+  io/byte_sink.h
+  io/safetensors.h
+  io/safetensors_writer.h
+  io/tensor_io.h
+  io/utf8.h
+)
+set(LOOPVLA_RUNTIME_KERNELS ${LOOPVLA_RUNTIME_ISA_KERNELS} ${LOOPVLA_RUNTIME_PORTABLE_KERNELS})
+# Everything a generated project copies, sources.cmake itself included.
+set(LOOPVLA_RUNTIME_ALL_FILES sources.cmake ${LOOPVLA_RUNTIME_KERNELS} ${LOOPVLA_RUNTIME_POLICY_SOURCES}
+  ${LOOPVLA_RUNTIME_HOST_SOURCES} ${LOOPVLA_RUNTIME_IO_SOURCES} ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HEADERS})
