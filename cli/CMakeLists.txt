@@ -7,6 +7,7 @@ add_executable(loopvla
   cmd_run.cpp
   cmd_synth.cpp
   cmd_verify.cpp
+  conversion_flags.cpp
   flag_lists.cpp
 )
 target_link_libraries(loopvla PRIVATE loopvla_pipeline loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify loopvla_codegen CLI11::CLI11)

@@ -1,16 +1,21 @@
+#include <algorithm>
+#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <sstream>
 
-#include "interpreter/model_inputs.h"
 #include "cli/commands.h"
+#include "cli/conversion_flags.h"
 #include "cli/flag_lists.h"
 #include "graph/text_format.h"
+#include "importer/checkpoint.h"
 #include "importer/model_loader.h"
-#include "passes/pass_manager.h"
-#include "runtime/io/tensor_io.h"
-#include "runtime/error.h"
 #include "interpreter/interpreter.h"
+#include "interpreter/model_inputs.h"
+#include "passes/pass_manager.h"
+#include "pipeline/convert.h"
+#include "runtime/error.h"
+#include "runtime/io/tensor_io.h"
 
 namespace loopvla::cli {
 namespace {
@@ -87,18 +92,21 @@ Command add_run(CLI::App& app) {
 Command add_print(CLI::App& app) {
   struct Args {
     std::string model, passes, print_after;
+    ConversionFlags conversion;
     bool time_passes = false;
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("print", "Print a model's graph in the IR text form");
   sub->add_option("MODEL", args->model, "HF checkpoint directory or a model file loopvla wrote")->required();
-  sub->add_option("--passes", args->passes, "comma-separated passes to run first (e.g. dce)");
+  sub->add_option("--passes", args->passes,
+                  "comma-separated passes to run first (any registered pass, or a pipeline: convert, optimize); "
+                  "the conversion passes read the convert flags below and need an HF directory");
   sub->add_option("--print-after", args->print_after, "dump the graph after these passes (or 'all')");
   sub->add_flag("--time-passes", args->time_passes, "report each pass's time");
+  add_conversion_flags(sub, args->conversion);
   return [args] {
-    Graph graph = load_graph(args->model);
-    PassManager manager;
-    for (const auto& name : split_list(args->passes)) manager.add(find_pass(name));
+    const std::vector<std::string> names = expand_pass_list(args->passes);
+    const PassManager manager(names);
     PassOptions options;
     for (const auto& name : split_list(args->print_after)) {
       if (name != "all") find_pass(name);
@@ -106,7 +114,15 @@ Command add_print(CLI::App& app) {
     }
     options.time_passes = args->time_passes;
     options.log = &std::cout;
-    manager.run(graph, options);
+    Graph graph = load_graph(args->model);
+    PassContext context;
+    const bool converts = std::any_of(names.begin(), names.end(), [](const std::string& n) {
+      return n == "truncate" || n == "loopify" || n == "attach_heads";
+    });
+    if (converts && std::filesystem::is_directory(args->model)) {
+      context = conversion_context(open_hf_checkpoint(args->model), conversion_options(args->conversion));
+    }
+    manager.run(graph, options, context);
     std::cout << print_graph(graph);
     return 0;
   };

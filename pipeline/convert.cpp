@@ -42,27 +42,29 @@ nlohmann::json spec_json(const LoopSpec& s) {
 
 }  // namespace
 
+PassContext conversion_context(const DecoderCheckpoint& checkpoint, const ConvertOptions& options) {
+  const DecoderConfig& c = checkpoint.config.decoder;
+  validate_loop_spec(options.spec, c.num_layers, c.hidden_size, c.num_heads, c.vocab_size);
+  PassContext context;
+  context.spec = resolve_loop_spec(options.spec, c.num_heads, c.vocab_size);
+  const LoopSpec spec = *context.spec;
+  std::shared_ptr<HeadWeights> trained;
+  if (spec.heads && !options.heads_path.empty()) trained = load_head_weights(spec, c.hidden_size, options.heads_path);
+  context.register_head_weights = [trained, spec, hidden = c.hidden_size, seed = options.seed](Graph& g) {
+    if (trained) register_head_weights(g, trained);
+    else register_seeded_head_weights(g, spec, hidden, seed);
+  };
+  return context;
+}
+
 nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& out_path, const ConvertOptions& options) {
   auto ckpt = std::make_shared<DecoderCheckpoint>(open_hf_checkpoint(hf_dir));
   const DecoderConfig& c = ckpt->config.decoder;
-  validate_loop_spec(options.spec, c.num_layers, c.hidden_size, c.num_heads, c.vocab_size);
-  const LoopSpec spec = resolve_loop_spec(options.spec, c.num_heads, c.vocab_size);
-
-  std::shared_ptr<HeadWeights> trained;
-  if (spec.heads && !options.heads_path.empty()) trained = load_head_weights(spec, c.hidden_size, options.heads_path);
+  PassContext context = conversion_context(*ckpt, options);
+  const LoopSpec& spec = *context.spec;
+  const bool trained = spec.heads && !options.heads_path.empty();
   Graph graph = build_decoder_graph(ckpt, DecoderGraphOptions{options.seq_bound, false});
-  PassManager pipeline;
-  pipeline.add({"truncate", [&](Graph& g) { truncate_layers(g, spec.anchor_layers + spec.loop_layers); }});
-  pipeline.add({"loopify", [&](Graph& g) { loopify(g, spec.anchor_layers, spec.loop_layers, spec.iterations); }});
-  if (spec.heads) {
-    pipeline.add({"attach_heads", [&](Graph& g) {
-                    if (trained) register_head_weights(g, trained);
-                    else register_seeded_head_weights(g, spec, c.hidden_size, options.seed);
-                    attach_heads(g, spec);
-                  }});
-  }
-  pipeline.add({"dce", eliminate_dead_code});
-  pipeline.run(graph, options.passes);
+  PassManager(pipeline_passes("convert")).run(graph, options.passes, context);
 
   int64_t loop_parameters = 0;
   for (const auto& [name, w] : graph.weights()) loop_parameters += element_count(w.shape);
@@ -75,8 +77,8 @@ nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& 
                   {"hf_config", ckpt->config.raw}}},
       {"loop", spec_json(spec)},
       {"parameters", loop_parameters},
-      {"heads_trained", trained != nullptr},
-      {"heads_origin", !spec.heads ? "none" : trained ? trained->origin : seeded_heads_origin(options.seed)},
+      {"heads_trained", trained},
+      {"heads_origin", !spec.heads ? "none" : trained ? options.heads_path : seeded_heads_origin(options.seed)},
       {"passes", {"truncate", "loopify", spec.heads ? "attach_heads" : "", "dce"}},
   };
   config["passes"].erase(std::remove(config["passes"].begin(), config["passes"].end(), ""), config["passes"].end());

@@ -1,6 +1,7 @@
 // `loopvla convert`: an HF decoder checkpoint -> a LoopVLA loop-form file. The pipeline is the
-// decoder graph followed by the named passes truncate, loopify, attach_heads (unless --no-heads)
-// and dce; the retained weights are streamed from the mapped checkpoint into the output.
+// decoder graph followed by the "convert" pass list (passes/pass_manager.h: truncate, loopify,
+// attach_heads, which does nothing with --no-heads, and dce); the retained weights are streamed
+// from the mapped checkpoint into the output.
 #pragma once
 
 #include <string>
@@ -19,6 +20,12 @@ struct ConvertOptions {
   int64_t seq_bound = 0;   // 0: the source's max_position_embeddings
   PassOptions passes;      // verification, dumps and timings of the pipeline
 };
+
+struct DecoderCheckpoint;
+
+// The conversion passes' parameters for this checkpoint: the spec validated against the source and
+// resolved, and the head weights (trained from options.heads_path, else seeded) to register.
+PassContext conversion_context(const DecoderCheckpoint& checkpoint, const ConvertOptions& options);
 
 // Returns the loopvla.config written into the file.
 nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& out_path, const ConvertOptions& options);

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "importer/checkpoint.h"
+#include "importer/json_file.h"
 #include "importer/model_loader.h"
 #include "passes/flops.h"
 #include "runtime/error.h"
@@ -95,8 +96,8 @@ ojson inspect_checkpoint(const std::string& dir, const InspectOptions& options) 
 
 // Loop structure, parameter reduction and per-control-step FLOPs of a loop-form file. Source
 // FLOPs: every decoder layer costs what one loop layer costs (same shapes); lm_head not counted.
-ojson loop_summary(const std::string& path, const std::string& config_text, int64_t params, const InspectOptions& options) {
-  const auto config = nlohmann::json::parse(config_text);
+ojson loop_summary(const std::string& path, const std::string& config_text, int64_t params, const InspectOptions& options) try {
+  const auto config = parse_json_text(config_text, path + ": loopvla.config");
   const auto& loop = config.at("loop");
   const int64_t p = loop.at("anchor_layers"), l = loop.at("loop_layers"), n = loop.at("iterations");
   const int64_t source_layers = config.at("source").at("layers");
@@ -120,6 +121,8 @@ ojson loop_summary(const std::string& path, const std::string& config_text, int6
                   {"loop_" + std::to_string(n) + "_iterations", f.at_iterations(n)},
                   {"heads_per_iteration", f.heads}};
   return out;
+} catch (const nlohmann::json::exception& e) {  // a field missing or of the wrong type
+  throw InputError(path + ": loopvla.config: " + e.what());
 }
 
 ojson inspect_file(const std::string& path, const InspectOptions& options) {

@@ -4,6 +4,7 @@
 #include <ostream>
 #include <sstream>
 
+#include "importer/json_file.h"
 #include "importer/model_file.h"
 #include "importer/model_loader.h"
 #include "passes/calibration_inputs.h"
@@ -35,39 +36,25 @@ void parse_quantize_flag(const std::string& flag, QuantizeOptions& o) {
 nlohmann::json optimize_model(const std::string& in_path, const std::string& out_path, const OptimizeOptions& o) {
   Graph graph = load_graph(in_path);
   const SafetensorsFile header(in_path);  // for the source config
-  nlohmann::json config = nlohmann::json::parse(header.metadata().at("loopvla.config"));
-  std::vector<std::string> names;
-  if (o.passes == "default") {
-    names = {"fuse_qkv", "fuse_gate_up", "fold_norm_gamma", "fuse_add_rms_norm", "fold_constants", "cse", "dce"};
-  } else if (o.passes != "none") {
-    std::stringstream in(o.passes);
-    std::string item;
-    while (std::getline(in, item, ',')) if (!item.empty()) names.push_back(item);
-  }
-  PassManager pipeline;
-  for (const auto& name : names) pipeline.add(find_pass(name));
-  if (!o.calibration.empty() && o.quantize.format == "none") throw InputError("--calibration applies to --quantize int8 or int4:gG");
-  std::map<std::string, Activations> activations;
-  if (o.quantize.format != "none") {
-    pipeline.add({"quantize", [&](Graph& g) {
-                    QuantizeOptions q = o.quantize;
-                    if (!o.calibration.empty()) {
-                      activations = gather_activations(g, o.calibration, q);
-                      q.calibration = &activations;
-                    }
-                    quantize_weights(g, q);
-                  }});
-    pipeline.add(find_pass("dce"));
-  }
-  if (o.plan_seq_len < 1 || o.plan_seq_len > graph.seq_bound()) {
+  const auto config_text = header.metadata().find("loopvla.config");
+  if (config_text == header.metadata().end()) throw InputError(in_path + ": not a loop-form model (no loopvla.config in the metadata)");
+  nlohmann::json config = parse_json_text(config_text->second, in_path + ": loopvla.config");
+  // The optimizations asked for, then the rest of the optimize pipeline (quantize, plan_memory).
+  std::vector<std::string> names = o.passes == "default" ? default_optimization_passes()
+                                   : o.passes == "none"  ? std::vector<std::string>{}
+                                                         : expand_pass_list(o.passes);
+  PassManager pipeline(names);
+  const auto& all = pipeline_passes("optimize");
+  for (auto it = std::find(all.begin(), all.end(), "quantize"); it != all.end(); ++it) pipeline.add(find_pass(*it));
+  if (o.plan_seq_len < 0 || o.plan_seq_len > graph.seq_bound()) {
     throw InputError("--plan-seq-len must be within 1.." + std::to_string(graph.seq_bound()));
   }
-  MemoryPlan plan;
-  pipeline.add({"plan_memory", [&](Graph& g) {
-                  plan = plan_memory(g, o.plan_seq_len);
-                  annotate_memory_plan(g, plan);
-                }});
-  pipeline.run(graph, o.pass_options);
+  PassContext context;
+  context.quantize = o.quantize;
+  context.calibration = o.calibration;
+  context.plan_seq_len = o.plan_seq_len;
+  pipeline.run(graph, o.pass_options, context);
+  const MemoryPlan& plan = context.plan;
   if (o.pass_options.log) *o.pass_options.log << describe_memory_plan(plan) << "\n";
   names.push_back((o.quantize.format == "int4" ? "quantize:int4:g" + std::to_string(o.quantize.group) : "quantize:" + o.quantize.format) +
                   (o.calibration.empty() ? "" : ":calibrated"));

@@ -1,7 +1,8 @@
 // `loopvla optimize`: a loop-form file -> an optimized loop-form file (same schema; the optimized
-// IR in its metadata): the named pass list (default: fuse_qkv, fuse_gate_up, fold_norm_gamma, cse,
-// dce), then optional
-// weight-only quantization.
+// IR in its metadata). Runs the "optimize" pipeline (passes/pass_manager.h): the optimization
+// passes asked for (default: fuse_qkv, fuse_gate_up, fold_norm_gamma, fuse_add_rms_norm,
+// fold_constants, cse, dce), then quantize (optional weight-only int8 / int4, calibrated or
+// rounded) and plan_memory.
 #pragma once
 
 #include <string>
@@ -17,8 +18,8 @@ struct OptimizeOptions {
   std::string passes = "default";  // default | none | comma-separated names
   QuantizeOptions quantize;
   PassOptions pass_options;
-  int64_t plan_seq_len = 256;  // the control-step length the memory plan is made for
-  std::string calibration;     // int4: a safetensors file of calibration inputs (see gather_activations)
+  int64_t plan_seq_len = 0;    // the control-step length the memory plan is made for; 0: min(seq_bound, 256)
+  std::string calibration;     // int8 or int4: a safetensors file of calibration inputs (passes/calibration_inputs.h)
 };
 
 // Parses "none", "int8", "int4:g32" (g 32/64/128) into the options. Throws InputError.

@@ -66,6 +66,24 @@ TEST(Cli, SynthBadDtypeWritesNothing) {
   EXPECT_FALSE(std::filesystem::exists(dir.file("m")));
 }
 
+// A loop-form file whose loopvla.config is not JSON, or lacks a field, is named as such.
+TEST(Cli, MalformedModelConfigIsANamedError) {
+  const test::ScratchDir dir;
+  const auto write = [&](const std::string& name, const std::string& config) {
+    const std::string header = R"({"__metadata__":{"loopvla.config":")" + config + R"("},"t":{"dtype":"F32","shape":[1],"data_offsets":[0,4]}})";
+    test::write_bytes(dir.file(name), test::safetensors_image(header, 4));
+    return dir.file(name);
+  };
+  for (const auto& [config, want] : {std::pair{std::string("{oops"), std::string("loopvla.config: not valid JSON")},
+                                     std::pair{std::string("{}"), std::string("loopvla.config: ")}}) {
+    const std::string file = write("bad.safetensors", config);
+    const auto r = run_cli("inspect " + file);
+    EXPECT_EQ(r.exit_code, 2) << config << ": " << r.output;
+    EXPECT_NE(r.output.find(file + ": " + want), std::string::npos) << config << ": " << r.output;
+    EXPECT_EQ(r.output.find("internal error"), std::string::npos) << r.output;
+  }
+}
+
 TEST(Cli, HelpExitsZero) { EXPECT_EQ(run_cli("--help").exit_code, 0); }
 
 }  // namespace
@@ -115,6 +133,33 @@ TEST(CliPrint, PassesPrintAfterAndTimes) {
   EXPECT_NE(r.output.find("rope(%"), std::string::npos);
   EXPECT_NE(r.output.find("weight @model.layers.1.self_attn.q_norm.weight : f32[6]"), std::string::npos);
   EXPECT_EQ(test::run_cli("print " + test::data_path("hf-tiny/qwen3") + " --passes fold_everything").exit_code, 2);
+}
+
+// The pipelines are named pass lists: `print --passes convert` runs what `convert` runs, and
+// `--passes optimize` what `optimize` runs (the memory plan included).
+TEST(CliPrint, NamedPipelinesRunWhatTheCommandsRun) {
+  const test::ScratchDir dir;
+  const std::string tiny = test::data_path("hf-tiny/qwen3"), loop = dir.file("loop.safetensors");
+  const std::string flags = " --anchor-layers 1 --loop-layers 1 --iterations 2";
+  ASSERT_EQ(run_cli("convert " + tiny + " -o " + loop + flags).exit_code, 0);
+  const auto printed = run_cli("print " + tiny + " --passes convert" + flags);
+  ASSERT_EQ(printed.exit_code, 0) << printed.output;
+  EXPECT_EQ(printed.output, run_cli("print " + loop).output);
+  EXPECT_NE(printed.output.find("loop("), std::string::npos);
+
+  // The tiny model's bound (16 positions) is below 256: the plan follows the graph's bound.
+  const std::string optimized = dir.file("opt.safetensors");
+  const auto optimize = run_cli("optimize " + loop + " -o " + optimized);
+  ASSERT_EQ(optimize.exit_code, 0) << optimize.output;
+  const auto replanned = run_cli("print " + loop + " --passes optimize");
+  ASSERT_EQ(replanned.exit_code, 0) << replanned.output;
+  EXPECT_EQ(replanned.output, run_cli("print " + optimized).output);
+  EXPECT_NE(replanned.output.find("arena_offset"), std::string::npos);
+
+  // Conversion passes need the spec, which only an HF directory with the convert flags gives.
+  const auto refused = run_cli("print " + loop + " --passes truncate");
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.output.find("pass 'truncate' needs a loop spec"), std::string::npos) << refused.output;
 }
 
 }  // namespace

@@ -1,0 +1,23 @@
+// The conversion flags (loop structure, tokens, heads), registered by `convert` and by `print`,
+// whose `--passes convert` runs the same pipeline.
+#pragma once
+
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "pipeline/convert.h"
+
+namespace loopvla::cli {
+
+struct ConversionFlags {
+  ConvertOptions options;
+  std::string heads, action_ids, sufficiency_ids;
+  bool no_heads = false;
+};
+
+void add_conversion_flags(CLI::App* sub, ConversionFlags& flags);
+// The options the flags say, checked for contradictions (InputError).
+ConvertOptions conversion_options(const ConversionFlags& flags);
+
+}  // namespace loopvla::cli
