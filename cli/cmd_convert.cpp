@@ -31,9 +31,8 @@ Command add_convert(CLI::App& app) {
     const auto config = convert_checkpoint(args->source, args->out, options);
     const auto& loop = config["loop"];
     std::cout << "wrote " << args->out << ": " << loop["anchor_layers"] << " anchor + " << loop["loop_layers"] << " loop layers x "
-              << loop["iterations"] << " iterations, " << config["parameters"] << " parameters (source "
-              << config["source"]["parameters"] << ")" << (spec.heads ? (config["heads_trained"].get<bool>() ? ", trained heads" : ", untrained heads") : ", no heads")
-              << "\n";
+              << loop["iterations"] << " iterations, " << config["parameters"] << " parameters (source " << config["source"]["parameters"] << ")"
+              << (spec.heads ? (config["heads_trained"].get<bool>() ? ", trained heads" : ", untrained heads") : ", no heads") << "\n";
     return 0;
   };
 }

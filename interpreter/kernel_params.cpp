@@ -9,9 +9,12 @@ kernels::RopeParams rope_params_of(const Node& n, int64_t head_dim) {
   p.theta = attr_float(n, "theta");
   p.head_dim = head_dim;
   const std::string& type = attr_string(n, "rope_type");
-  if (type == "linear") p.scaling = kernels::RopeParams::Scaling::kLinear;
-  else if (type == "llama3") p.scaling = kernels::RopeParams::Scaling::kLlama3;
-  else if (type != "default") throw InputError("graph: rope '" + n.name + "' has unknown rope_type '" + type + "'");
+  if (type == "linear")
+    p.scaling = kernels::RopeParams::Scaling::kLinear;
+  else if (type == "llama3")
+    p.scaling = kernels::RopeParams::Scaling::kLlama3;
+  else if (type != "default")
+    throw InputError("graph: rope '" + n.name + "' has unknown rope_type '" + type + "'");
   if (p.scaling != kernels::RopeParams::Scaling::kNone) p.factor = attr_float(n, "factor");
   if (p.scaling == kernels::RopeParams::Scaling::kLlama3) {
     p.low_freq_factor = attr_float(n, "low_freq_factor");

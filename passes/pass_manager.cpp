@@ -17,7 +17,8 @@ namespace {
 
 const LoopSpec& require_spec(const PassContext& context, const char* pass) {
   if (!context.spec) {
-    throw InputError(std::string("pass '") + pass + "' needs a loop spec (anchor layers, loop layers, iterations): run it on an HF checkpoint directory with the convert flags");
+    throw InputError(std::string("pass '") + pass +
+                     "' needs a loop spec (anchor layers, loop layers, iterations): run it on an HF checkpoint directory with the convert flags");
   }
   return *context.spec;
 }

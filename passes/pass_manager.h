@@ -27,10 +27,10 @@ struct PassContext {
   std::optional<LoopSpec> spec;  // truncate, loopify, attach_heads: a validated, resolved spec
   // attach_heads: puts the token and head weights (seeded or trained) into the weight table.
   std::function<void(Graph&)> register_head_weights;
-  QuantizeOptions quantize;      // quantize (format none: nothing to do)
-  std::string calibration;       // quantize: calibration inputs (passes/calibration_inputs.h)
-  int64_t plan_seq_len = 0;      // plan_memory: the sequence length planned for; 0: the graph's bound, at most 256
-  MemoryPlan plan;               // plan_memory's result
+  QuantizeOptions quantize;  // quantize (format none: nothing to do)
+  std::string calibration;   // quantize: calibration inputs (passes/calibration_inputs.h)
+  int64_t plan_seq_len = 0;  // plan_memory: the sequence length planned for; 0: the graph's bound, at most 256
+  MemoryPlan plan;           // plan_memory's result
 };
 
 struct Pass {
@@ -42,7 +42,7 @@ struct PassOptions {
   bool verify_each = true;
   std::set<std::string> print_after;  // pass names, or "all"
   bool time_passes = false;
-  std::ostream* log = nullptr;        // where dumps and timings go (required for either)
+  std::ostream* log = nullptr;  // where dumps and timings go (required for either)
 };
 
 class PassManager {

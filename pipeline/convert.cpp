@@ -51,8 +51,10 @@ PassContext conversion_context(const DecoderCheckpoint& checkpoint, const Conver
   std::shared_ptr<HeadWeights> trained;
   if (spec.heads && !options.heads_path.empty()) trained = load_head_weights(spec, c.hidden_size, options.heads_path);
   context.register_head_weights = [trained, spec, hidden = c.hidden_size, seed = options.seed](Graph& g) {
-    if (trained) register_head_weights(g, trained);
-    else register_seeded_head_weights(g, spec, hidden, seed);
+    if (trained)
+      register_head_weights(g, trained);
+    else
+      register_seeded_head_weights(g, spec, hidden, seed);
   };
   return context;
 }
@@ -70,15 +72,18 @@ nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& 
   for (const auto& [name, w] : graph.weights()) loop_parameters += element_count(w.shape);
   nlohmann::json config = {
       {"format", 1},
-      {"source", {{"path", hf_dir},
-                  {"architecture", architecture_name(c.architecture)},
-                  {"layers", c.num_layers},
-                  {"parameters", decoder_parameters(*ckpt)},
-                  {"hf_config", ckpt->config.raw}}},
+      {"source",
+       {{"path", hf_dir},
+        {"architecture", architecture_name(c.architecture)},
+        {"layers", c.num_layers},
+        {"parameters", decoder_parameters(*ckpt)},
+        {"hf_config", ckpt->config.raw}}},
       {"loop", spec_json(spec)},
       {"parameters", loop_parameters},
       {"heads_trained", trained},
-      {"heads_origin", !spec.heads ? "none" : trained ? options.heads_path : seeded_heads_origin(options.seed)},
+      {"heads_origin", !spec.heads ? "none"
+                       : trained   ? options.heads_path
+                                   : seeded_heads_origin(options.seed)},
       {"passes", {"truncate", "loopify", spec.heads ? "attach_heads" : "", "dce"}},
   };
   config["passes"].erase(std::remove(config["passes"].begin(), config["passes"].end(), ""), config["passes"].end());

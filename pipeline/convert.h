@@ -17,8 +17,8 @@ struct ConvertOptions {
   LoopSpec spec;
   std::string heads_path;  // trained heads; empty: seeded initialization
   uint64_t seed = 0;
-  int64_t seq_bound = 0;   // 0: the source's max_position_embeddings
-  PassOptions passes;      // verification, dumps and timings of the pipeline
+  int64_t seq_bound = 0;  // 0: the source's max_position_embeddings
+  PassOptions passes;     // verification, dumps and timings of the pipeline
 };
 
 struct DecoderCheckpoint;

@@ -58,8 +58,11 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
   if (o.pass_options.log) *o.pass_options.log << describe_memory_plan(plan) << "\n";
   names.push_back((o.quantize.format == "int4" ? "quantize:int4:g" + std::to_string(o.quantize.group) : "quantize:" + o.quantize.format) +
                   (o.calibration.empty() ? "" : ":calibrated"));
-  config["optimize"] = {{"passes", names}, {"source", in_path},
-                        {"memory_plan", {{"seq_len", plan.seq_len}, {"arena_bytes", plan.arena_bytes}, {"naive_bytes", plan.naive_bytes}, {"buffers", plan.buffers.size()}}}};
+  config["optimize"] = {
+      {"passes", names},
+      {"source", in_path},
+      {"memory_plan",
+       {{"seq_len", plan.seq_len}, {"arena_bytes", plan.arena_bytes}, {"naive_bytes", plan.naive_bytes}, {"buffers", plan.buffers.size()}}}};
   write_model_file(out_path, graph, config);
   return config;
 }

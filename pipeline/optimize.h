@@ -18,8 +18,8 @@ struct OptimizeOptions {
   std::string passes = "default";  // default | none | comma-separated names
   QuantizeOptions quantize;
   PassOptions pass_options;
-  int64_t plan_seq_len = 0;    // the control-step length the memory plan is made for; 0: min(seq_bound, 256)
-  std::string calibration;     // int8 or int4: a safetensors file of calibration inputs (passes/calibration_inputs.h)
+  int64_t plan_seq_len = 0;  // the control-step length the memory plan is made for; 0: min(seq_bound, 256)
+  std::string calibration;   // int8 or int4: a safetensors file of calibration inputs (passes/calibration_inputs.h)
 };
 
 // Parses "none", "int8", "int4:g32" (g 32/64/128) into the options. Throws InputError.
