@@ -1,5 +1,7 @@
 #include "codegen/weights_layout.h"
 
+#include "graph/ops.h"
+
 #include <cstring>
 #include <functional>
 #include <stdexcept>
@@ -23,7 +25,7 @@ void note_uses(const Graph& g, const std::vector<ValueId>& block, std::map<Value
     if (n.kind == OpKind::kDequantize) continue;  // its operands are read raw, at open
     for (size_t i = 0; i < n.operands.size(); ++i) {
       const Node& operand = g.node(n.operands[i]);
-      const bool weight_operand = i == 1 && (n.kind == OpKind::kLinear || n.kind == OpKind::kGateUpSwiglu);
+      const bool weight_operand = static_cast<int>(i) == op_info(n.kind).weight_operand;
       if (weight_operand && !is_constant(operand)) {
         throw InputError("codegen: '" + n.name + "' multiplies by a computed value; generated runtimes need constant linear weights");
       }

@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "graph/type_rules.h"
+#include "graph/rewrite.h"
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -15,8 +15,7 @@ GraphBuilder::GraphBuilder(Graph& graph) : g_(graph) {
 }
 
 ValueId GraphBuilder::append(Node node) {
-  node.type = infer_type(g_, node);
-  const ValueId id = g_.add_node(std::move(node));
+  const ValueId id = add_typed_node(g_, std::move(node));
   place(id);
   return id;
 }
@@ -65,12 +64,9 @@ void GraphBuilder::enter_body(ValueId loop) {
 }
 
 void GraphBuilder::exit_body(const std::vector<ValueId>& extra_yields) {
-  Node y;
-  y.kind = OpKind::kYield;
-  y.type = {DType::kBool, {}};
-  y.operands = reopened_yield_operands_;
-  y.operands.insert(y.operands.end(), extra_yields.begin(), extra_yields.end());
-  frames_.back().block->push_back(g_.add_node(std::move(y)));
+  std::vector<ValueId> yielded = reopened_yield_operands_;
+  yielded.insert(yielded.end(), extra_yields.begin(), extra_yields.end());
+  frames_.back().block->push_back(make_node(g_, OpKind::kYield, std::move(yielded)));
   frames_.pop_back();
 }
 
@@ -94,7 +90,7 @@ ValueId GraphBuilder::weight(const std::string& name) {
   n.kind = OpKind::kWeight;
   n.type = {ref->dtype, ref->shape};
   n.attrs["name"] = name;
-  const ValueId id = g_.add_node(std::move(n));
+  const ValueId id = add_typed_node(g_, std::move(n));
   // Weights live at top level: at the insertion point there, or before the loop being edited
   // (a loop being built is appended later, so the end of the top block is before it).
   if (frames_.size() == 1) {
@@ -116,12 +112,9 @@ ValueId GraphBuilder::weight(const std::string& name) {
 }
 
 ValueId GraphBuilder::op(OpKind kind, std::vector<ValueId> operands, Attributes attrs, std::string name) {
-  Node n;
-  n.kind = kind;
-  n.operands = std::move(operands);
-  n.attrs = std::move(attrs);
-  n.name = std::move(name);
-  return append(std::move(n));
+  const ValueId id = make_node(g_, kind, std::move(operands), std::move(attrs), std::move(name));
+  place(id);
+  return id;
 }
 
 ValueId GraphBuilder::embed(ValueId table, ValueId ids, std::string name) { return op(OpKind::kEmbed, {table, ids}, {}, std::move(name)); }
@@ -144,27 +137,8 @@ ValueId GraphBuilder::reshape(ValueId x, std::vector<int64_t> shape, std::string
 }
 
 std::vector<ValueId> GraphBuilder::begin_loop(const std::vector<ValueId>& carried, int64_t bound, Attributes attrs, std::string name) {
-  Node loop;
-  loop.kind = OpKind::kLoop;
-  loop.operands = carried;
-  loop.attrs = std::move(attrs);
-  loop.attrs["bound"] = bound;
-  loop.attrs["carried"] = static_cast<int64_t>(carried.size());
-  loop.name = std::move(name);
-  loop.type = g_.node(carried.at(0)).type;
-  loop.region = std::make_unique<Region>();
-  Region* body = loop.region.get();  // heap-allocated: stays put while the arena grows
-  const ValueId id = g_.add_node(std::move(loop));
-  for (ValueId c : carried) {
-    Node arg;
-    arg.kind = OpKind::kBlockArg;
-    arg.type = g_.node(c).type;
-    body->args.push_back(g_.add_node(std::move(arg)));
-  }
-  Node index;
-  index.kind = OpKind::kBlockArg;
-  index.type = {DType::kI64, {}};
-  body->args.push_back(g_.add_node(std::move(index)));
+  const ValueId id = make_loop(g_, carried, bound, std::move(attrs), std::move(name));
+  Region* body = g_.node(id).region.get();
   open_loops_.push_back(id);
   frames_.push_back({&body->nodes, -1, id});
   return body->args;
@@ -172,11 +146,7 @@ std::vector<ValueId> GraphBuilder::begin_loop(const std::vector<ValueId>& carrie
 
 ValueId GraphBuilder::end_loop(const std::vector<ValueId>& yielded) {
   if (open_loops_.empty()) throw std::logic_error("end_loop without begin_loop");
-  Node y;
-  y.kind = OpKind::kYield;
-  y.type = {DType::kBool, {}};
-  y.operands = yielded;
-  frames_.back().block->push_back(g_.add_node(std::move(y)));
+  frames_.back().block->push_back(make_node(g_, OpKind::kYield, yielded));
   frames_.pop_back();
   const ValueId loop = open_loops_.back();
   open_loops_.pop_back();

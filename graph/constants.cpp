@@ -1,5 +1,6 @@
 #include "graph/constants.h"
 
+#include "graph/rewrite.h"
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -17,7 +18,7 @@ ValueId add_constant(Graph& graph, const std::string& name, DType dtype, std::ve
   n.kind = OpKind::kWeight;
   n.type = {dtype, std::move(shape)};
   n.attrs["name"] = name;
-  const ValueId id = graph.add_node(std::move(n));
+  const ValueId id = add_typed_node(graph, std::move(n));
   graph.top().insert(graph.top().begin(), id);
   return id;
 }

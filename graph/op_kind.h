@@ -1,4 +1,5 @@
-// The op kinds of the IR and their printed names, kept in sync by a static_assert.
+// The op kinds of the IR. Their names, arities, attributes and traits are rows of the op table
+// (graph/ops.cpp), kept in enum order by a static_assert.
 #pragma once
 
 #include <cstdint>
@@ -53,22 +54,8 @@ enum class OpKind : uint8_t {
   kCount
 };
 
-inline constexpr std::string_view kOpKindNames[] = {
-    "input",          "weight",      "block_arg",   "embed",       "rms_norm",    "linear",
-    "add",            "mul",         "layer_norm",  "relu",        "sigmoid",     "silu",
-    "gelu",           "gelu_tanh",   "reshape",     "rope",        "attention",   "token_positions",
-    "token_types",    "gather_rows", "scatter_rows", "mean_rows",  "slice_rows",  "slice_cols", "gate_up_swiglu", "dequantize", "loop_index_encoding",
-    "select_row",     "add_rms_norm", "fused_norm", "loop",        "loop_result", "loop_halting", "yield"};
-static_assert(std::size(kOpKindNames) == static_cast<size_t>(OpKind::kCount),
-              "kOpKindNames must name every OpKind");
-
-constexpr std::string_view op_kind_name(OpKind k) { return kOpKindNames[static_cast<size_t>(k)]; }
-
-inline std::optional<OpKind> parse_op_kind(std::string_view name) {
-  for (size_t i = 0; i < static_cast<size_t>(OpKind::kCount); ++i) {
-    if (kOpKindNames[i] == name) return static_cast<OpKind>(i);
-  }
-  return std::nullopt;
-}
+// Printed names and the other per-op facts live in the op table (graph/ops.h), one row per kind.
+std::string_view op_kind_name(OpKind kind);
+std::optional<OpKind> parse_op_kind(std::string_view name);
 
 }  // namespace loopvla

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "graph/ops.h"
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -18,11 +19,13 @@ const Type& operand_type(const Graph& g, const Node& node, size_t i) {
   return g.node(id).type;
 }
 
-void expect_operands(const Node& node, size_t min, size_t max) {
-  if (node.operands.size() < min || node.operands.size() > max) {
-    fail(node, "takes " + (min == max ? std::to_string(min) : std::to_string(min) + ".." + std::to_string(max)) +
-                   " operands, has " + std::to_string(node.operands.size()));
-  }
+// The arity the op table declares (255: any number from the minimum on).
+void expect_operands(const Node& node) {
+  const OpInfo& info = op_info(node.kind);
+  const size_t min = info.min_operands, max = info.max_operands, n = node.operands.size();
+  if (n >= min && n <= max) return;
+  const std::string range = max == 255 ? "at least " + std::to_string(min) : min == max ? std::to_string(min) : std::to_string(min) + ".." + std::to_string(max);
+  fail(node, "takes " + range + " operands, has " + std::to_string(n));
 }
 
 void expect_f32(const Node& node, const Type& t, const char* what) {
@@ -51,7 +54,6 @@ Type with_last_dim(Type t, int64_t last) {
 }
 
 Type infer_linear(const Graph& g, const Node& node) {
-  expect_operands(node, 2, 3);
   const Type& x = operand_type(g, node, 0);
   const Type& w = operand_type(g, node, 1);
   expect_f32(node, x, "input");
@@ -68,7 +70,6 @@ Type infer_linear(const Graph& g, const Node& node) {
 }
 
 Type infer_rope(const Graph& g, const Node& node) {
-  expect_operands(node, 2, 4);
   if (node.operands.size() == 3) fail(node, "takes both cos and sin tables or neither");
   if (node.operands.size() == 4) {
     const int64_t pairs = operand_type(g, node, 0).dims.back() / 2;
@@ -95,7 +96,6 @@ Type infer_rope(const Graph& g, const Node& node) {
 }
 
 Type infer_attention(const Graph& g, const Node& node) {
-  expect_operands(node, 3, 4);
   const Type& q = operand_type(g, node, 0);
   const Type& k = operand_type(g, node, 1);
   const Type& v = operand_type(g, node, 2);
@@ -122,7 +122,6 @@ Type infer_attention(const Graph& g, const Node& node) {
 
 // (ids) -> positions or roles of LoopVLA's special tokens.
 Type infer_token_op(const Graph& g, const Node& node) {
-  expect_operands(node, 1, 1);
   const Type& ids = operand_type(g, node, 0);
   if (ids.dtype != DType::kI64 || ids.rank() != 1) fail(node, "ids must be i64[S]");
   if (node.kind == OpKind::kTokenTypes) {
@@ -138,7 +137,6 @@ Type infer_token_op(const Graph& g, const Node& node) {
 
 Type infer_rows_op(const Graph& g, const Node& node) {
   const bool scatter = node.kind == OpKind::kScatterRows;
-  expect_operands(node, scatter ? 3 : 2, scatter ? 3 : 2);
   const Type& x = operand_type(g, node, 0);
   const Type& rows = operand_type(g, node, scatter ? 2 : 1);
   expect_f32(node, x, "input");
@@ -151,7 +149,6 @@ Type infer_rows_op(const Graph& g, const Node& node) {
 }
 
 Type infer_reshape(const Graph& g, const Node& node) {
-  expect_operands(node, 1, 1);
   const Type& x = operand_type(g, node, 0);
   expect_f32(node, x, "input");
   const auto& shape = attr_ints(node, "shape");
@@ -176,7 +173,6 @@ void check_halting_attributes(const Graph& g, const Node& loop) {
 }
 
 Type infer_loop_result(const Graph& g, const Node& node) {
-  expect_operands(node, 1, 1);
   const Node& loop = g.node(node.operands[0]);
   if (loop.kind != OpKind::kLoop || !loop.region) fail(node, "operand is not a loop");
   const int64_t index = attr_int(node, "index");
@@ -195,7 +191,6 @@ Type infer_loop_result(const Graph& g, const Node& node) {
 // Weight-only quantized tensors: int8 payload i8[N,K] with scale f32[N] (per output channel), or
 // int4 payload u8[N,K/2] (two signed nibbles a byte, low first) with scale f32[N,K/group].
 Type infer_dequantize(const Graph& g, const Node& node) {
-  expect_operands(node, 2, 2);
   const Type& payload = operand_type(g, node, 0);
   const Type& scale = operand_type(g, node, 1);
   const std::string& format = attr_string(node, "format");
@@ -216,7 +211,6 @@ Type infer_dequantize(const Graph& g, const Node& node) {
 }
 
 Type infer_loop_halting(const Graph& g, const Node& node) {
-  expect_operands(node, 1, 1);
   const Node& loop = g.node(node.operands[0]);
   if (loop.kind != OpKind::kLoop || !loop.attrs.count("recipe")) fail(node, "operand is not a loop with a halting recipe");
   const int64_t bound = attr_int(loop, "bound");
@@ -236,6 +230,7 @@ std::vector<Type> loop_carried_types(const Graph& g, const Node& loop) {
 }
 
 Type infer_type(const Graph& g, const Node& node) {
+  expect_operands(node);
   switch (node.kind) {
     case OpKind::kInput:
       attr_string(node, "name");
@@ -245,7 +240,6 @@ Type infer_type(const Graph& g, const Node& node) {
     case OpKind::kBlockArg:
       return node.type;
     case OpKind::kEmbed: {
-      expect_operands(node, 2, 2);
       const Type& table = operand_type(g, node, 0);
       const Type& ids = operand_type(g, node, 1);
       expect_float(node, table, "table");
@@ -254,7 +248,6 @@ Type infer_type(const Graph& g, const Node& node) {
       return {DType::kF32, {ids.dims[0], table.dims[1]}};
     }
     case OpKind::kRmsNorm: {
-      expect_operands(node, 2, 2);
       const Type& x = operand_type(g, node, 0);
       const Type& gamma = operand_type(g, node, 1);
       expect_f32(node, x, "input");
@@ -265,7 +258,6 @@ Type infer_type(const Graph& g, const Node& node) {
     }
     case OpKind::kLinear: return infer_linear(g, node);
     case OpKind::kAddRmsNorm: {
-      expect_operands(node, 3, 3);
       const Type& a = operand_type(g, node, 0);
       const Type& gamma = operand_type(g, node, 2);
       expect_f32(node, a, "first operand");
@@ -276,13 +268,11 @@ Type infer_type(const Graph& g, const Node& node) {
       return a;
     }
     case OpKind::kFusedNorm: {
-      expect_operands(node, 1, 1);
       if (g.node(node.operands[0]).kind != OpKind::kAddRmsNorm) fail(node, "operand must be an add_rms_norm");
       return operand_type(g, node, 0);
     }
     case OpKind::kAdd:
     case OpKind::kMul: {
-      expect_operands(node, 2, 2);
       const Type& a = operand_type(g, node, 0);
       const Type& b = operand_type(g, node, 1);
       expect_f32(node, a, "first operand");
@@ -295,7 +285,6 @@ Type infer_type(const Graph& g, const Node& node) {
       return a;
     }
     case OpKind::kLayerNorm: {
-      expect_operands(node, 3, 3);
       const Type& x = operand_type(g, node, 0);
       expect_f32(node, x, "input");
       for (size_t i = 1; i < 3; ++i) {
@@ -311,7 +300,6 @@ Type infer_type(const Graph& g, const Node& node) {
     case OpKind::kSilu:
     case OpKind::kGelu:
     case OpKind::kGeluTanh: {
-      expect_operands(node, 1, 1);
       expect_f32(node, operand_type(g, node, 0), "input");
       return operand_type(g, node, 0);
     }
@@ -323,14 +311,12 @@ Type infer_type(const Graph& g, const Node& node) {
     case OpKind::kGatherRows:
     case OpKind::kScatterRows: return infer_rows_op(g, node);
     case OpKind::kMeanRows: {
-      expect_operands(node, 1, 1);
       const Type& x = operand_type(g, node, 0);
       expect_f32(node, x, "input");
       if (x.rank() != 2) fail(node, "input must be [K, H]");
       return {DType::kF32, {x.dims[1]}};
     }
     case OpKind::kSliceRows: {
-      expect_operands(node, 1, 1);
       const Type& x = operand_type(g, node, 0);
       expect_f32(node, x, "input");
       const int64_t start = attr_int(node, "start"), count = attr_int(node, "count");
@@ -339,7 +325,6 @@ Type infer_type(const Graph& g, const Node& node) {
       return {DType::kF32, {count, x.dims[1]}};
     }
     case OpKind::kSliceCols: {
-      expect_operands(node, 1, 1);
       Type x = operand_type(g, node, 0);
       expect_f32(node, x, "input");
       const int64_t start = attr_int(node, "start"), count = attr_int(node, "count");
@@ -354,7 +339,6 @@ Type infer_type(const Graph& g, const Node& node) {
     }
     case OpKind::kDequantize: return infer_dequantize(g, node);
     case OpKind::kLoopIndexEncoding: {
-      expect_operands(node, 1, 1);
       if (operand_type(g, node, 0) != Type{DType::kI64, {}}) fail(node, "operand must be the loop index i64[]");
       const int64_t dim = attr_int(node, "dim");
       if (dim < 2 || dim % 2 != 0) fail(node, "dim must be even and positive");
@@ -362,7 +346,6 @@ Type infer_type(const Graph& g, const Node& node) {
       return {DType::kF32, {dim}};
     }
     case OpKind::kSelectRow: {
-      expect_operands(node, 2, 2);
       Type stack = operand_type(g, node, 0);
       if (stack.rank() < 1 || stack.dims[0] == kSeqDim) fail(node, "first operand must be a stack [N, ...]");
       if (operand_type(g, node, 1) != Type{DType::kI64, {}}) fail(node, "iteration must be i64[]");
@@ -371,7 +354,6 @@ Type infer_type(const Graph& g, const Node& node) {
     }
     case OpKind::kLoopHalting: return infer_loop_halting(g, node);
     case OpKind::kLoop: {
-      if (node.operands.empty()) fail(node, "needs at least one carried value");
       if (attr_int(node, "bound") < 1 || attr_int(node, "bound") > (int64_t{1} << 20)) fail(node, "bound must be within 1..2^20");
       if (node.attrs.count("recipe")) check_halting_attributes(g, node);
       return operand_type(g, node, 0);

@@ -2,6 +2,7 @@
 
 #include <set>
 
+#include "graph/ops.h"
 #include "graph/type_rules.h"
 #include "runtime/error.h"
 
@@ -42,6 +43,7 @@ class Verifier {
       if (n.kind == OpKind::kBlockArg) fail(g_, id, "block arguments are declared by their region, not listed as nodes");
       if (n.kind == OpKind::kYield && (!in_region || i + 1 != nodes.size())) fail(g_, id, "yield must end a loop body");
       if (n.kind != OpKind::kLoop && n.region) fail(g_, id, "only loops have regions");
+      if (const std::string problem = attribute_problem(n); !problem.empty()) fail(g_, id, problem);
       verify_leaf(id);
       if (n.kind == OpKind::kLoop) verify_loop(id, scope);
       const Type derived = infer_type(g_, n);

@@ -8,6 +8,8 @@
 #include <set>
 
 #include "graph/constants.h"
+#include "graph/ops.h"
+#include "graph/rewrite.h"
 #include "interpreter/kernel_params.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"
@@ -52,7 +54,7 @@ Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
     }
     weights_.emplace(name, std::move(w));
   }
-  pack_linear_weights(graph.top());
+  pack_linear_weights();
 }
 
 const float* Interpreter::constant_floats(ValueId id) const {
@@ -63,19 +65,19 @@ const float* Interpreter::constant_floats(ValueId id) const {
 }
 
 // Every constant that a linear or fused projection multiplies by, in the fast path's layout.
-void Interpreter::pack_linear_weights(const std::vector<ValueId>& block) {
-  for (ValueId id : block) {
+void Interpreter::pack_linear_weights() {
+  for_each_node(graph_, [&](ValueId id) {
     const Node& n = graph_.node(id);
-    if (n.region) pack_linear_weights(n.region->nodes);
-    if (n.kind != OpKind::kLinear && n.kind != OpKind::kGateUpSwiglu) continue;
-    const ValueId w = n.operands[1];
+    const int weight_operand = op_info(n.kind).weight_operand;
+    if (weight_operand < 0) return;
+    const ValueId w = n.operands[static_cast<size_t>(weight_operand)];
     const float* plain = constant_floats(w);
-    if (plain == nullptr || packed_.count(w)) continue;
+    if (plain == nullptr || packed_.count(w)) return;
     const auto& dims = graph_.node(w).type.dims;
     std::vector<float>& packed = packed_[w];
     packed.resize(static_cast<size_t>(kernels::packed_linear_floats(dims[0], dims[1])));
     kernels::pack_linear_weights(plain, dims[0], dims[1], packed.data());
-  }
+  });
 }
 
 // One run: value storage, the bound sequence length, and the marks collected.

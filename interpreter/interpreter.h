@@ -48,7 +48,7 @@ class Interpreter {
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
 
   const float* constant_floats(ValueId id) const;  // null for computed values
-  void pack_linear_weights(const std::vector<ValueId>& block);
+  void pack_linear_weights();
 
   friend class Execution;
 };

@@ -2,7 +2,8 @@ add_library(loopvla_passes
   attach_heads.cpp
   dce.cpp
   flops.cpp
-  fold_cse.cpp
+  cse.cpp
+  fold_norm_gamma.cpp
   fold_constants.cpp
   fusion.cpp
   fusion_norm.cpp
@@ -12,6 +13,7 @@ add_library(loopvla_passes
   loop_spec.cpp
   loopvla_passes.cpp
   memory_plan.cpp
+  parameters.cpp
   pass_manager.cpp
 )
 target_link_libraries(loopvla_passes PUBLIC loopvla_interpreter loopvla_graph loopvla_runtime_io loopvla_runtime PRIVATE Eigen3::Eigen Ceres::ceres)

@@ -1,9 +1,9 @@
 // attach_heads: LoopVLA's token placement, structured mask, per-iteration heads and halting.
 #include <cmath>
-#include <functional>
 #include <set>
 
 #include "graph/builder.h"
+#include "graph/rewrite.h"
 #include "passes/loopvla_passes.h"
 #include "runtime/error.h"
 
@@ -28,13 +28,6 @@ ValueId find_named(const Graph& g, const std::string& name) {
     if (g.node(id).name == name) return id;
   }
   throw InputError("attach_heads: no node named '" + name + "'");
-}
-
-void for_each_node(Graph& g, const std::vector<ValueId>& block, const std::function<void(ValueId)>& fn) {
-  for (ValueId id : block) {
-    fn(id);
-    if (g.node(id).region) for_each_node(g, g.node(id).region->nodes, fn);
-  }
 }
 
 class HeadBuilder {
@@ -135,14 +128,11 @@ void attach_heads(Graph& g, const LoopSpec& spec) {
   for (ValueId id : g.top()) {
     if (g.node(id).name.rfind("place.", 0) == 0) placement.insert(id);
   }
-  for_each_node(g, g.top(), [&](ValueId id) {
-    if (placement.count(id)) return;
-    for (ValueId& op : g.node(id).operands) if (op == embed) op = h;
-  });
+  replace_all_uses(g, embed, h, /*keep=*/placement);
 
   // The structured mask M in every decoder attention (anchors and loop body).
   if (types != kNoValue) {
-    for_each_node(g, g.top(), [&](ValueId id) {
+    for_each_node(g, [&](ValueId id) {
       Node& n = g.node(id);
       if (n.kind != OpKind::kAttention || attr_string(n, "mask") != "causal") return;
       n.operands.push_back(types);

@@ -1,19 +1,22 @@
 #include "passes/flops.h"
 
+#include "graph/ops.h"
+
 namespace loopvla {
 namespace {
 
 int64_t concrete(int64_t d, int64_t seq) { return d == kSeqDim ? seq : d; }
 
 double node_flops(const Graph& g, const Node& n, int64_t seq) {
-  if (n.kind == OpKind::kLinear) {
+  const OpInfo& info = op_info(n.kind);
+  if (info.flops == FlopRule::kWeightProduct) {
     const Type& x = g.node(n.operands[0]).type;
-    const Type& w = g.node(n.operands[1]).type;
+    const Type& w = g.node(n.operands[static_cast<size_t>(info.weight_operand)]).type;
     double rows = 1;
     for (size_t i = 0; i + 1 < x.dims.size(); ++i) rows *= static_cast<double>(concrete(x.dims[i], seq));
     return 2.0 * rows * static_cast<double>(w.dims[0]) * static_cast<double>(w.dims[1]);
   }
-  if (n.kind == OpKind::kAttention) {
+  if (info.flops == FlopRule::kAttention) {
     const Type& q = g.node(n.operands[0]).type;
     const Type& k = g.node(n.operands[1]).type;
     return 4.0 * static_cast<double>(concrete(q.dims[0], seq)) * static_cast<double>(concrete(k.dims[0], seq)) *

@@ -1,6 +1,7 @@
-// FLOPs of one control step, counted on the graph: 2*M*K*N per linear, 4*Sq*Sk*H*D per
-// attention (QK^T and PV; dense, the mask not exploited). Norms and elementwise ops are not
-// counted; they are a rounding error next to the matmuls.
+// FLOPs of one control step, counted on the graph by each op's FLOP rule (graph/ops.h): 2*M*K*N
+// per product with a weight (linear, and fused projections by their stacked weight), 4*Sq*Sk*H*D
+// per attention (QK^T and PV; dense, the mask not exploited). Norms and elementwise ops are not
+// counted; they are a rounding error next to the matmuls. Fusion therefore never changes the sum.
 #pragma once
 
 #include <cstdint>

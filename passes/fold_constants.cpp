@@ -5,10 +5,10 @@
 //  - Loop-index encodings: PE(1..N) as a table [N, dim] read by select_row with the loop index.
 // Tables are filled by the same kernels that computed the values, so results are bit-identical.
 #include <algorithm>
-#include <functional>
 #include <memory>
 
 #include "graph/constants.h"
+#include "graph/rewrite.h"
 #include "interpreter/kernel_params.h"
 #include "passes/passes.h"
 #include "runtime/kernels.h"
@@ -34,13 +34,6 @@ std::string table_key(const Node& rope, int64_t head_dim) {
   return key;
 }
 
-void for_each_node(Graph& g, const std::vector<ValueId>& block, const std::function<void(ValueId, ValueId)>& fn, ValueId loop) {
-  for (ValueId id : block) {
-    fn(id, loop);
-    if (g.node(id).region) for_each_node(g, g.node(id).region->nodes, fn, id);
-  }
-}
-
 }  // namespace
 
 void fold_constants(Graph& g) {
@@ -48,7 +41,7 @@ void fold_constants(Graph& g) {
   std::map<std::string, std::pair<ValueId, ValueId>> rope_tables;
   int table_count = 0;
   std::vector<std::pair<ValueId, ValueId>> work;  // (node, enclosing loop)
-  for_each_node(g, g.top(), [&](ValueId id, ValueId loop) { work.emplace_back(id, loop); }, kNoValue);
+  for_each_site(g, [&](const NodeSite& site) { work.emplace_back(site.id(), site.loop); });
   for (const auto& [id, loop] : work) {
     const OpKind kind = g.node(id).kind;
     if (kind == OpKind::kRope && g.node(id).operands.size() == 2) {

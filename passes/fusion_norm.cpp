@@ -4,15 +4,10 @@
 // from the rewrite; the fused kernel runs the same per-row add and RMSNorm, so results are
 // bit-identical.
 #include <algorithm>
-#include <functional>
 
-#include "graph/type_rules.h"
 #include "passes/passes.h"
 
 namespace loopvla {
-namespace {
-
-}  // namespace
 
 bool add_norm_fusion_legal(const Graph& g, ValueId add, ValueId norm) {
   const Node &a = g.node(add), &n = g.node(norm);
@@ -28,24 +23,24 @@ struct NormMatch {
   ValueId add, norm;
 };
 
-void find_matches(Graph& g, std::vector<ValueId>& block, std::vector<NormMatch>& out) {
-  for (size_t i = 0; i < block.size(); ++i) {
-    const Node& n = g.node(block[i]);
-    if (n.region) find_matches(g, n.region->nodes, out);
-    if (n.kind != OpKind::kRmsNorm) continue;
+std::vector<NormMatch> find_matches(Graph& g) {
+  std::vector<NormMatch> out;
+  for_each_site(g, [&](const NodeSite& site) {
+    const Node& n = g.node(site.id());
+    if (n.kind != OpKind::kRmsNorm) return;
     const ValueId add = n.operands[0];
-    const bool same_block = std::find(block.begin(), block.begin() + static_cast<long>(i), add) != block.begin() + static_cast<long>(i);
+    const auto before = site.block.begin() + static_cast<long>(site.index);
+    const bool same_block = std::find(site.block.begin(), before, add) != before;
     const bool taken = std::any_of(out.begin(), out.end(), [&](const NormMatch& m) { return m.add == add; });
-    if (same_block && !taken && add_norm_fusion_legal(g, add, block[i])) out.push_back({&block, add, block[i]});
-  }
+    if (same_block && !taken && add_norm_fusion_legal(g, add, site.id())) out.push_back({&site.block, add, site.id()});
+  });
+  return out;
 }
 
 }  // namespace
 
 void fuse_add_rms_norm(Graph& g) {
-  std::vector<NormMatch> matches;
-  find_matches(g, g.top(), matches);
-  for (const NormMatch& m : matches) {
+  for (const NormMatch& m : find_matches(g)) {
     const Node norm = [&] {  // copied: adding nodes may move the arena
       Node copy;
       copy.operands = g.node(m.norm).operands;
@@ -63,23 +58,12 @@ void fuse_add_rms_norm(Graph& g) {
     add.kind = OpKind::kAddRmsNorm;
     add.operands.push_back(norm.operands[1]);
     add.attrs["eps"] = norm.attrs.at("eps");
-    Node fused;
-    fused.kind = OpKind::kFusedNorm;
-    fused.operands = {m.add};
-    fused.name = norm.name;
-    if (norm.attrs.count("mark")) fused.attrs["mark"] = norm.attrs.at("mark");
-    fused.type = infer_type(g, fused);
-    const ValueId fused_id = g.add_node(std::move(fused));
-    std::function<void(std::vector<ValueId>&)> redirect = [&](std::vector<ValueId>& block) {
-      for (ValueId id : block) {
-        for (ValueId& op : g.node(id).operands) if (op == m.norm) op = fused_id;
-        if (g.node(id).region) redirect(g.node(id).region->nodes);
-      }
-    };
-    redirect(g.top());
-    for (auto& [name, id] : g.outputs()) if (id == m.norm) id = fused_id;
+    Attributes fused_attrs;
+    if (norm.attrs.count("mark")) fused_attrs["mark"] = norm.attrs.at("mark");
+    const ValueId fused_id = make_node(g, OpKind::kFusedNorm, {m.add}, std::move(fused_attrs), norm.name);
+    replace_all_uses(g, m.norm, fused_id);
     std::erase(*m.block, m.norm);
-    m.block->insert(std::find(m.block->begin(), m.block->end(), m.add) + 1, fused_id);
+    insert_after(*m.block, m.add, {&fused_id, 1});
   }
 }
 

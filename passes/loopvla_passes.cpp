@@ -6,6 +6,7 @@
 #include <set>
 
 #include "graph/builder.h"
+#include "graph/rewrite.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
 
@@ -32,27 +33,6 @@ ValueId embed_node(const Graph& g) { return find_top(g, [](const Node& n) { retu
 
 // The residual stream entering layer `layer`: the previous layer's output, or the embedding.
 ValueId layer_input(const Graph& g, int64_t layer) { return layer == 0 ? embed_node(g) : marked(g, "layers." + std::to_string(layer - 1)); }
-
-// Calls fn on every node in the graph, descending into loop bodies.
-void for_each_node(Graph& g, const std::vector<ValueId>& block, const std::function<void(ValueId)>& fn) {
-  for (ValueId id : block) {
-    fn(id);
-    if (g.node(id).region) for_each_node(g, g.node(id).region->nodes, fn);
-  }
-}
-
-// Replaces operand `from` by `to` everywhere except in the nodes of `keep` (and in graph outputs).
-void replace_uses(Graph& g, ValueId from, ValueId to, const std::set<ValueId>& keep) {
-  for_each_node(g, g.top(), [&](ValueId id) {
-    if (keep.count(id)) return;
-    for (ValueId& op : g.node(id).operands) {
-      if (op == from) op = to;
-    }
-  });
-  for (auto& [name, id] : g.outputs()) {
-    if (id == from) id = to;
-  }
-}
 
 bool in_layer_range(const std::string& name, int64_t first, int64_t count) {
   if (name.rfind("layers.", 0) != 0) return false;
@@ -86,35 +66,23 @@ void loopify(Graph& g, int64_t first, int64_t count, int64_t iterations) {
   const std::set<ValueId> moved(body.begin(), body.end());
   std::erase_if(top, [&](ValueId id) { return moved.count(id) != 0; });
 
-  Node loop;
-  loop.kind = OpKind::kLoop;
-  loop.type = g.node(h_in).type;
-  loop.operands = {h_in};
-  loop.attrs = {{"bound", iterations}, {"carried", int64_t{1}}};
-  loop.name = "loop";
-  loop.region = std::make_unique<Region>();
-  Region* region = loop.region.get();
-  const ValueId loop_id = g.add_node(std::move(loop));
-  Node carried_arg{OpKind::kBlockArg, g.node(h_in).type, {}, {}, "", nullptr};
-  Node index_arg{OpKind::kBlockArg, Type{DType::kI64, {}}, {}, {}, "", nullptr};
-  const ValueId h_arg = g.add_node(std::move(carried_arg));
-  region->args = {h_arg, g.add_node(std::move(index_arg))};
+  const ValueId loop_id = make_loop(g, {h_in}, iterations, {}, "loop");
+  Region* region = g.node(loop_id).region.get();
+  const ValueId h_arg = region->args[0];
   for (ValueId id : body) {
     for (ValueId& op : g.node(id).operands) {
       if (op == h_in) op = h_arg;
     }
   }
   region->nodes = body;
-  Node yield{OpKind::kYield, Type{DType::kBool, {}}, {h_out}, {}, "", nullptr};
-  const ValueId yield_id = g.add_node(std::move(yield));
+  const ValueId yield_id = make_node(g, OpKind::kYield, {h_out});
   region->nodes.push_back(yield_id);
 
-  Node result{OpKind::kLoopResult, g.node(h_out).type, {loop_id}, {{"index", int64_t{0}}}, "loop.out", nullptr};
-  const ValueId result_id = g.add_node(std::move(result));
+  const ValueId result_id = make_node(g, OpKind::kLoopResult, {loop_id}, {{"index", int64_t{0}}}, "loop.out");
   top.insert(top.begin() + first_at, {loop_id, result_id});
   std::set<ValueId> keep = moved;
   keep.insert(yield_id);
-  replace_uses(g, h_out, result_id, keep);
+  replace_all_uses(g, h_out, result_id, keep);
 
   // Weights the body reads must be defined before the loop: hoist any that came after it.
   std::set<ValueId> body_weights;

@@ -1,7 +1,10 @@
 // The graph passes, each a function Graph& -> void.
 #pragma once
 
+#include <optional>
+
 #include "graph/ir.h"
+#include "graph/rewrite.h"
 
 namespace loopvla {
 
@@ -9,9 +12,26 @@ namespace loopvla {
 // weights no node uses any more from the weight table.
 void eliminate_dead_code(Graph& graph);
 
-// q/k/v projections of one input -> one linear with stacked weights, then column slices.
+// q/k/v projections of one input -> one linear with stacked weights, then column slices. The
+// pattern: the three linears feeding an attention's q, k and v operands, each through per-head
+// reshape / rms_norm / rope nodes that only it reads.
+struct QkvProjections {
+  ValueId q, k, v;
+};
+std::optional<QkvProjections> qkv_projections_of(const Graph& graph, const Users& users, ValueId attention);
+// Legal when the projections read one input, have constant weights (and biases, all or none) of
+// one dtype, and each has the attention path as its only reader.
+bool qkv_fusion_legal(const Graph& graph, const Users& users, const QkvProjections& projections);
 void fuse_qkv(Graph& graph);
+
 // silu(gate(x)) * up(x) -> gate_up_swiglu(x) with stacked weights.
+struct GateUpProjections {
+  ValueId mul, act, gate, up;
+};
+std::optional<GateUpProjections> gate_up_projections_of(const Graph& graph, ValueId mul);
+// Legal when gate and up stack (as for q/k/v) and the gate, its activation and up are read only
+// by the SwiGLU product.
+bool gate_up_fusion_legal(const Graph& graph, const Users& users, const GateUpProjections& projections);
 void fuse_gate_up(Graph& graph);
 // Residual add + RMSNorm into add_rms_norm + fused_norm (passes/fusion_norm.cpp). Legal when the
 // add has no broadcast and is f32, and the norm reads it with a constant gain.

@@ -7,11 +7,11 @@
 // iterations while the file holds only the integer payload and scales.
 #include <algorithm>
 #include <cmath>
-#include <functional>
 #include <memory>
 
 #include "graph/constants.h"
-#include "graph/type_rules.h"
+#include "graph/ops.h"
+#include "graph/rewrite.h"
 #include "passes/calibrate.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
@@ -54,33 +54,21 @@ ValueId quantize_one(Graph& g, ValueId w, const QuantizeOptions& o) {
     scale = add_constant(g, name + ".scale", DType::kF32, {rows, cols / group}, s);
     attrs = {{"format", std::string("int4")}, {"group", group}};
   }
-  Node d;
-  d.kind = OpKind::kDequantize;
-  d.operands = {payload, scale};
-  d.attrs = attrs;
-  d.name = name + ".dequantized";
-  d.type = infer_type(g, d);
-  const ValueId id = g.add_node(std::move(d));
+  const ValueId id = make_node(g, OpKind::kDequantize, {payload, scale}, attrs, name + ".dequantized");
   // After its payload and scale (inserted at the front), before any user.
   g.top().insert(g.top().begin() + 2, id);
   return id;
-}
-
-void for_each_node(Graph& g, std::vector<ValueId>& block, const std::function<void(ValueId)>& fn) {
-  for (ValueId id : block) {
-    fn(id);
-    if (g.node(id).region) for_each_node(g, g.node(id).region->nodes, fn);
-  }
 }
 
 }  // namespace
 
 std::vector<ValueId> quantizable_linears(Graph& g, const QuantizeOptions& o) {
   std::vector<ValueId> linears;
-  for_each_node(g, g.top(), [&](ValueId id) {
+  for_each_node(g, [&](ValueId id) {
     const Node& n = g.node(id);
-    if (n.kind != OpKind::kLinear && n.kind != OpKind::kGateUpSwiglu) return;
-    const std::string name = attr_string(g.node(n.operands[1]), "name");
+    const int weight_operand = op_info(n.kind).weight_operand;
+    if (weight_operand < 0) return;
+    const std::string name = attr_string(g.node(n.operands[static_cast<size_t>(weight_operand)]), "name");
     const bool selected = name.find(o.include) != std::string::npos || (name.find(".fused_weight") != std::string::npos && n.name.rfind("layers.", 0) == 0);
     if (selected && (o.keep_f32.empty() || name.find(o.keep_f32) == std::string::npos)) linears.push_back(id);
   });
@@ -95,9 +83,10 @@ void quantize_weights(Graph& g, const QuantizeOptions& o) {
   const std::vector<ValueId> linears = quantizable_linears(g, o);
   std::map<ValueId, ValueId> replacement;  // weight node -> dequantize node
   for (ValueId id : linears) {
-    const ValueId w = g.node(id).operands[1];
+    const size_t operand = static_cast<size_t>(op_info(g.node(id).kind).weight_operand);
+    const ValueId w = g.node(id).operands[operand];
     if (!replacement.count(w)) replacement[w] = quantize_one(g, w, o);
-    g.node(id).operands[1] = replacement[w];
+    g.node(id).operands[operand] = replacement[w];
   }
 }
 

@@ -9,6 +9,7 @@
 #include "importer/checkpoint.h"
 #include "importer/model_loader.h"
 #include "passes/flops.h"
+#include "passes/parameters.h"
 #include "runtime/error.h"
 
 namespace loopvla {
@@ -95,13 +96,13 @@ ojson inspect_checkpoint(const std::string& dir, const InspectOptions& options) 
 
 // Loop structure, parameter reduction and per-control-step FLOPs of a loop-form file. Source
 // FLOPs: every decoder layer costs what one loop layer costs (same shapes); lm_head not counted.
-ojson loop_summary(const std::string& path, const std::string& config_text, int64_t params, const InspectOptions& options) {
+ojson loop_summary(const Graph& graph, const std::string& config_text, int64_t params, const InspectOptions& options) {
   const auto config = nlohmann::json::parse(config_text);
   const auto& loop = config.at("loop");
   const int64_t p = loop.at("anchor_layers"), l = loop.at("loop_layers"), n = loop.at("iterations");
   const int64_t source_layers = config.at("source").at("layers");
   const int64_t source_params = config.at("source").at("parameters");
-  const FlopCount f = count_flops(load_graph(path), options.seq_len);
+  const FlopCount f = count_flops(graph, options.seq_len);
   const double per_layer = f.loop_layers / static_cast<double>(l);
   ojson out = {{"anchor_layers", p}, {"loop_layers", l}, {"iterations", n},
                {"source_layers", source_layers}, {"retained_layers", p + l},
@@ -133,8 +134,12 @@ ojson inspect_file(const std::string& path, const InspectOptions& options) {
   }
   const auto& file_metadata = store.files().front()->metadata();
   if (const auto it = file_metadata.find("loopvla.config"); it != file_metadata.end()) {
-    ojson report = {{"path", path}, {"kind", "loopvla_model"}, {"loop", loop_summary(path, it->second, params, options)}};
-    report.update({{"tensors", store.tensors().size()}, {"parameters", {{"total", params}}}, {"dtypes", dtype_summary(store)},
+    // Learned parameters, counted on the graph: unchanged by optimize (fusion, folding, quantization).
+    const Graph graph = load_graph(path);
+    const ParameterCount counted = count_parameters(graph);
+    ojson report = {{"path", path}, {"kind", "loopvla_model"}, {"loop", loop_summary(graph, it->second, counted.learned, options)}};
+    const ojson parameters = {{"learned", counted.learned}, {"constants", counted.constants}, {"quantization_scales", counted.quantization_scales}};
+    report.update({{"tensors", store.tensors().size()}, {"parameters", parameters}, {"dtypes", dtype_summary(store)},
                    {"bytes_on_disk", store.bytes_on_disk()}, {"values_checked", options.check_values}, {"notes", ojson::array()}});
     return report;
   }
