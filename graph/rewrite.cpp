@@ -16,10 +16,10 @@ void walk_sites(Graph& g, std::vector<ValueId>& block, ValueId loop, const std::
   }
 }
 
-void walk_nodes(const Graph& g, const std::vector<ValueId>& block, const std::function<void(ValueId)>& fn) {
+void walk_nodes(const Graph& g, const std::vector<ValueId>& block, ValueId loop, const std::function<void(ValueId, ValueId)>& fn) {
   for (ValueId id : block) {
-    fn(id);
-    if (const Region* body = g.node(id).region.get()) walk_nodes(g, body->nodes, fn);
+    fn(id, loop);
+    if (const Region* body = g.node(id).region.get()) walk_nodes(g, body->nodes, id, fn);
   }
 }
 
@@ -40,7 +40,13 @@ std::vector<ValueId>::iterator position_of(std::vector<ValueId>& block, ValueId 
 
 void for_each_site(Graph& graph, const std::function<void(const NodeSite&)>& fn) { walk_sites(graph, graph.top(), kNoValue, fn); }
 
-void for_each_node(const Graph& graph, const std::function<void(ValueId)>& fn) { walk_nodes(graph, graph.top(), fn); }
+void for_each_node(const Graph& graph, const std::function<void(ValueId)>& fn) {
+  walk_nodes(graph, graph.top(), kNoValue, [&](ValueId id, ValueId) { fn(id); });
+}
+
+void for_each_node_with_loop(const Graph& graph, const std::function<void(ValueId, ValueId)>& fn) {
+  walk_nodes(graph, graph.top(), kNoValue, fn);
+}
 
 void for_each_block(Graph& graph, const std::function<void(std::vector<ValueId>&)>& fn) { walk_blocks(graph, graph.top(), fn); }
 

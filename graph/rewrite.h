@@ -28,6 +28,8 @@ struct NodeSite {
 // not the blocks being walked: collect first, rewrite after.
 void for_each_site(Graph& graph, const std::function<void(const NodeSite&)>& fn);
 void for_each_node(const Graph& graph, const std::function<void(ValueId)>& fn);
+// The same, with the innermost loop around each node (kNoValue at top level).
+void for_each_node_with_loop(const Graph& graph, const std::function<void(ValueId id, ValueId loop)>& fn);
 // Every block (top first, then each loop body after its enclosing block), the same restriction.
 void for_each_block(Graph& graph, const std::function<void(std::vector<ValueId>& block)>& fn);
 

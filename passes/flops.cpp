@@ -1,6 +1,7 @@
 #include "passes/flops.h"
 
 #include "graph/ops.h"
+#include "graph/rewrite.h"
 
 namespace loopvla {
 namespace {
@@ -25,23 +26,19 @@ double node_flops(const Graph& g, const Node& n, int64_t seq) {
   return 0;
 }
 
-void count_block(const Graph& g, const std::vector<ValueId>& block, int64_t seq, bool in_loop, FlopCount& out) {
-  for (ValueId id : block) {
-    const Node& n = g.node(id);
-    if (n.region) count_block(g, n.region->nodes, seq, true, out);
-    const double f = node_flops(g, n, seq);
-    if (f == 0) continue;
-    if (n.name.rfind("heads.", 0) == 0) out.heads += f;
-    else if (n.name.rfind("layers.", 0) == 0) (in_loop ? out.loop_layers : out.anchors) += f;
-    else out.other += f;
-  }
-}
-
 }  // namespace
 
 FlopCount count_flops(const Graph& graph, int64_t seq_len) {
   FlopCount out;
-  count_block(graph, graph.top(), seq_len, false, out);
+  // Loop bodies are walked once: per-iteration costs, scaled by FlopCount::at_iterations.
+  for_each_node_with_loop(graph, [&](ValueId id, ValueId loop) {
+    const Node& n = graph.node(id);
+    const double f = node_flops(graph, n, seq_len);
+    if (f == 0) return;
+    if (n.name.rfind("heads.", 0) == 0) out.heads += f;
+    else if (n.name.rfind("layers.", 0) == 0) (loop != kNoValue ? out.loop_layers : out.anchors) += f;
+    else out.other += f;
+  });
   return out;
 }
 

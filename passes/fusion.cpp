@@ -70,15 +70,16 @@ bool all_in_block(const std::vector<ValueId>& block, const std::vector<ValueId>&
 }
 
 // Follows an attention operand back through the per-head ops between a projection and attention
-// (head reshape, q/k norm, rotary embedding), each the only reader of the one before.
-ValueId projection_feeding(const Graph& g, const Users& users, ValueId value) {
-  while (true) {
-    const Node& n = g.node(value);
-    if (n.kind == OpKind::kLinear) return value;
-    if (n.kind != OpKind::kReshape && n.kind != OpKind::kRmsNorm && n.kind != OpKind::kRope) return kNoValue;
-    if (users.of(n.operands[0]).size() != 1) return kNoValue;
-    value = n.operands[0];
+// (head reshape, q/k norm, rotary embedding) to the projection: the path, projection last (empty
+// when there is no linear at its end).
+std::vector<ValueId> path_to_projection(const Graph& g, ValueId value) {
+  std::vector<ValueId> path = {value};
+  while (g.node(path.back()).kind != OpKind::kLinear) {
+    const Node& n = g.node(path.back());
+    if (n.kind != OpKind::kReshape && n.kind != OpKind::kRmsNorm && n.kind != OpKind::kRope) return {};
+    path.push_back(n.operands[0]);
   }
+  return path;
 }
 
 struct QkvMatch {
@@ -88,25 +89,34 @@ struct QkvMatch {
 
 }  // namespace
 
-std::optional<QkvProjections> qkv_projections_of(const Graph& g, const Users& users, ValueId attention) {
+std::optional<QkvProjections> qkv_projections_of(const Graph& g, ValueId attention) {
   const Node& a = g.node(attention);
   if (a.kind != OpKind::kAttention) return std::nullopt;
-  QkvProjections p{projection_feeding(g, users, a.operands[0]), projection_feeding(g, users, a.operands[1]),
-                   projection_feeding(g, users, a.operands[2])};
-  if (p.q == kNoValue || p.k == kNoValue || p.v == kNoValue) return std::nullopt;
-  return p;
+  std::vector<ValueId> ends;
+  for (size_t i = 0; i < 3; ++i) {
+    const std::vector<ValueId> path = path_to_projection(g, a.operands[i]);
+    if (path.empty()) return std::nullopt;
+    ends.push_back(path.back());
+  }
+  return QkvProjections{attention, ends[0], ends[1], ends[2]};
 }
 
 bool qkv_fusion_legal(const Graph& g, const Users& users, const QkvProjections& p) {
   if (!projections_stack(g, {p.q, p.k, p.v})) return false;
-  return users.of(p.q).size() == 1 && users.of(p.k).size() == 1 && users.of(p.v).size() == 1;
+  // Each projection and per-head node on the way is read only by the next one on the path.
+  for (size_t i = 0; i < 3; ++i) {
+    for (ValueId id : path_to_projection(g, g.node(p.attention).operands[i])) {
+      if (users.of(id).size() != 1) return false;
+    }
+  }
+  return true;
 }
 
 void fuse_qkv(Graph& g) {
   const Users users(g);
   std::vector<QkvMatch> matches;
   for_each_site(g, [&](const NodeSite& site) {
-    const auto p = qkv_projections_of(g, users, site.id());
+    const auto p = qkv_projections_of(g, site.id());
     if (p && all_in_block(site.block, {p->q, p->k, p->v}) && qkv_fusion_legal(g, users, *p)) matches.push_back({&site.block, *p});
   });
   for (const auto& [block, m] : matches) {

@@ -14,13 +14,13 @@ void eliminate_dead_code(Graph& graph);
 
 // q/k/v projections of one input -> one linear with stacked weights, then column slices. The
 // pattern: the three linears feeding an attention's q, k and v operands, each through per-head
-// reshape / rms_norm / rope nodes that only it reads.
+// reshape / rms_norm / rope nodes.
 struct QkvProjections {
-  ValueId q, k, v;
+  ValueId attention, q, k, v;
 };
-std::optional<QkvProjections> qkv_projections_of(const Graph& graph, const Users& users, ValueId attention);
+std::optional<QkvProjections> qkv_projections_of(const Graph& graph, ValueId attention);
 // Legal when the projections read one input, have constant weights (and biases, all or none) of
-// one dtype, and each has the attention path as its only reader.
+// one dtype, and each projection and per-head node on the way is read only by the next one.
 bool qkv_fusion_legal(const Graph& graph, const Users& users, const QkvProjections& projections);
 void fuse_qkv(Graph& graph);
 

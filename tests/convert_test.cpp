@@ -9,6 +9,8 @@
 #include "graph/verifier.h"
 #include "importer/checkpoint.h"
 #include "pipeline/convert.h"
+#include "pipeline/optimize.h"
+#include "graph/rewrite.h"
 #include "importer/decoder_graph.h"
 #include "importer/head_weights.h"
 #include "pipeline/inspect.h"
@@ -241,18 +243,44 @@ TEST(Convert, PlaceholderCountMismatchIsARunError) {
 namespace loopvla {
 namespace {
 
-// Every graph the conversion and optimization write round-trips through its text form.
+// Every graph the conversion and optimization write round-trips through its text form: loop-form
+// files of both sufficiency heads, and each optimized (fused, folded, planned; f32, int8, int4).
 TEST(Convert, LoopAndOptimizedGraphsRoundTripThroughText) {
   test::ScratchDir dir;
   write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3-vl"), {DType::kBF16, 5}, dir.file("hf"));
+  auto expect_round_trip = [](const std::string& path) {
+    const SafetensorsFile file(path);
+    const std::string text = file.metadata().at("loopvla.graph");
+    Graph g = load_graph(path);
+    EXPECT_EQ(print_graph(g), text) << path;
+    return g;
+  };
   for (const char* head : {"cross_attention", "mlp"}) {
     ConvertOptions o = with_heads(head);
     o.spec.visual_tokens = 4;
     const std::string path = dir.file(std::string(head) + ".safetensors");
     convert_checkpoint(dir.file("hf"), path, o);
-    const SafetensorsFile file(path);
-    const std::string text = file.metadata().at("loopvla.graph");
-    EXPECT_EQ(print_graph(load_graph(path)), text) << head;
+    expect_round_trip(path);
+    for (const std::string quantize : {"none", "int8", "int4:g32"}) {
+      OptimizeOptions opt;
+      parse_quantize_flag(quantize, opt.quantize);
+      const std::string optimized = dir.file(std::string(head) + "-" + quantize.substr(0, 4) + ".safetensors");
+      optimize_model(path, optimized, opt);
+      const Graph g = expect_round_trip(optimized);
+      // It is an optimized graph: fused projections and norms, folded tables, a memory plan.
+      std::map<OpKind, int> kinds;
+      int planned = 0;
+      for_each_node(g, [&](ValueId id) {
+        ++kinds[g.node(id).kind];
+        planned += g.node(id).attrs.count("arena_offset") != 0;
+      });
+      EXPECT_GT(kinds[OpKind::kGateUpSwiglu], 0) << optimized;
+      EXPECT_GT(kinds[OpKind::kSliceCols], 0) << optimized << ": q/k/v slices of the fused projection";
+      EXPECT_GT(kinds[OpKind::kAddRmsNorm], 0) << optimized;
+      EXPECT_GT(kinds[OpKind::kSelectRow], 1) << optimized << ": the folded loop-index encoding besides the chosen action";
+      EXPECT_EQ(kinds[OpKind::kDequantize] > 0, quantize != "none") << optimized;
+      EXPECT_GT(planned, 0) << optimized;
+    }
   }
 }
 

@@ -64,7 +64,8 @@ Graph residual_loop_graph(const std::vector<float>& weight, int64_t bound) {
   GraphBuilder b(g);
   const ValueId x = b.input("x", {DType::kF32, {kSeqDim, 2}});
   const ValueId w = b.weight("w");
-  const auto args = b.begin_loop({x}, bound, {{"comment", std::string("plain loop")}}, "loop");
+  // An optional attribute the op table declares rides along (undeclared ones are rejected).
+  const auto args = b.begin_loop({x}, bound, {{"sufficiency_head", std::string("none")}}, "loop");
   const ValueId next = b.add(args[0], b.linear(args[0], w, kNoValue, "body.proj"), "body.out");
   b.mark(next, "body");
   const ValueId loop = b.end_loop({next, next});
@@ -78,7 +79,7 @@ TEST(GraphText, LoopGraphRoundTripsWithItsRegion) {
   const std::vector<float> w = {0.5f, 0.0f, 0.25f, 1.0f};
   const Graph g = residual_loop_graph(w, 3);
   const std::string text = print_graph(g);
-  EXPECT_NE(text.find("loop(%0) {bound = 3, carried = 1, comment = \"plain loop\"}"), std::string::npos) << text;
+  EXPECT_NE(text.find("loop(%0) {bound = 3, carried = 1, sufficiency_head = \"none\"}"), std::string::npos) << text;
   EXPECT_NE(text.find("  yield("), std::string::npos);
   expect_round_trip(g);
 }
