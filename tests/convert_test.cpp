@@ -269,15 +269,17 @@ TEST(Convert, LoopAndOptimizedGraphsRoundTripThroughText) {
       const Graph g = expect_round_trip(optimized);
       // It is an optimized graph: fused projections and norms, folded tables, a memory plan.
       std::map<OpKind, int> kinds;
-      int planned = 0;
+      int planned = 0, rope_with_tables = 0;
       for_each_node(g, [&](ValueId id) {
         ++kinds[g.node(id).kind];
         planned += g.node(id).attrs.count("arena_offset") != 0;
+        rope_with_tables += g.node(id).kind == OpKind::kRope && g.node(id).operands.size() == 4;
       });
       EXPECT_GT(kinds[OpKind::kGateUpSwiglu], 0) << optimized;
       EXPECT_GT(kinds[OpKind::kSliceCols], 0) << optimized << ": q/k/v slices of the fused projection";
       EXPECT_GT(kinds[OpKind::kAddRmsNorm], 0) << optimized;
-      EXPECT_GT(kinds[OpKind::kSelectRow], 1) << optimized << ": the folded loop-index encoding besides the chosen action";
+      EXPECT_GT(rope_with_tables, 0) << optimized << ": RoPE reads folded cos/sin tables";
+      EXPECT_EQ(kinds[OpKind::kLoopIndexEncoding], 0) << optimized << ": folded into a table (where a head has one)";
       EXPECT_EQ(kinds[OpKind::kDequantize] > 0, quantize != "none") << optimized;
       EXPECT_GT(planned, 0) << optimized;
     }
