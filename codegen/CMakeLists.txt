@@ -18,6 +18,7 @@ add_custom_command(
   VERBATIM)
 
 add_library(loopvla_codegen
+  dimension_names.cpp
   emit_model.cpp
   project.cpp
   weights_layout.cpp

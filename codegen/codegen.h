@@ -1,10 +1,10 @@
 // `loopvla codegen` and `loopvla build`: one model file -> a self-contained project directory
 //
 //   DIR/model.cpp        the forward pass, specialized (codegen/emit_model.h)
-//   DIR/policy.h         its C API
+//   DIR/policy.h         its C API's model half (runtime/policy_api.h has the functions)
 //   DIR/weights.bin      packed weights (runtime/packed_weights.h)
 //   DIR/CMakeLists.txt   builds libpolicy.a and the `policy` program
-//   DIR/runtime/...      the runtime sources they compile (kernels, halting, file I/O)
+//   DIR/runtime/...      the runtime sources they compile (kernels, halting, the C API, file I/O)
 //
 // and, for build, DIR/build/policy and DIR/build/libpolicy.a.
 #pragma once

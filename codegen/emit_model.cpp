@@ -7,48 +7,30 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "codegen/dimension_names.h"
 #include "codegen/source_text.h"
-#include "graph/constants.h"
 #include "interpreter/kernel_params.h"
 #include "passes/memory_plan.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"
+#include "runtime/policy_model.h"
 
 namespace loopvla::codegen {
 namespace {
 
-// Generated sources are checked in as golden files: every number is printed so that it parses
-// back to the same bits, in a form that does not depend on the C library's locale.
-std::string double_literal(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  std::string s = buf;
-  if (s.find_first_of(".e") == std::string::npos) s += ".0";
-  return s;
-}
-
-std::string float_literal(float v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.9g", static_cast<double>(v));
-  std::string s = buf;
-  if (s.find_first_of(".e") == std::string::npos) s += ".0";
-  return s + "f";
-}
-
-std::string int_list(const std::vector<int64_t>& values) {
-  std::string s;
-  for (size_t i = 0; i < values.size(); ++i) s += (i ? ", " : "") + std::to_string(values[i]);
-  return s;
-}
+static_assert(policy::kArenaAlignment == kArenaAlignment, "the runtime aligns the arena as the memory plan assumes");
 
 const char* c_type(DType t) { return t == DType::kI64 ? "int64_t" : "float"; }
+
+std::string wrap_comment(const std::string& text, const std::string& prefix);
 
 class ModelEmitter {
  public:
   ModelEmitter(const Graph& g, const WeightsLayout& layout, const std::map<ValueId, ConstantUse>& uses, const EmitOptions& options)
-      : g_(g), layout_(layout), uses_(uses), options_(options), plan_(plan_memory(g, options.max_seq_len)) {
+      : g_(g), layout_(layout), uses_(uses), options_(options), plan_(plan_memory(g, options.max_seq_len)), dims_(g) {
     for (const PlannedBuffer& b : plan_.buffers) offset_[b.value] = b.offset;
     find_loop(g.top());
+    find_sliced(g.top());
   }
 
   ModelSources run() {
@@ -69,9 +51,9 @@ class ModelEmitter {
 
   std::string unique(const std::string& raw) {
     static const std::set<std::string> reserved = {
-        "S", "w", "h", "in", "out", "arena", "scratch", "it", "recipe", "k", "kFast", "bad", "and", "or", "not", "xor", "int", "float",
-        "new", "delete", "default", "register", "union", "auto", "char", "const", "for", "if", "do", "while", "case", "switch", "return",
-        "class", "struct", "template", "this", "true", "false", "void", "long", "short", "signed", "unsigned", "static", "extern",
+        "S", "w", "h", "in", "out", "handle", "arena", "scratch", "it", "iterations", "recipe", "k", "bad", "found", "and", "or", "not", "xor",
+        "int", "float", "new", "delete", "default", "register", "union", "auto", "char", "const", "for", "if", "do", "while", "case", "switch",
+        "return", "class", "struct", "template", "this", "true", "false", "void", "long", "short", "signed", "unsigned", "static", "extern",
         "operator", "public", "private", "protected", "goto", "try", "catch", "throw", "virtual", "volatile", "typename", "inline",
         "friend", "enum", "export", "bool", "double", "break", "continue", "sizeof", "namespace", "using", "concept", "requires"};
     std::string id = identifier(raw);
@@ -102,7 +84,7 @@ class ModelEmitter {
       if (n.kind != OpKind::kInput) continue;
       inputs_.push_back(id);
       input_field_[id] = identifier(attr_string(n, "name"));
-      expr_[id] = "in->" + input_field_[id];
+      expr_[id] = "in." + input_field_[id];
     }
     for (const auto& [name, id] : g_.outputs()) output_field_.push_back(identifier(name));
   }
@@ -118,27 +100,60 @@ class ModelEmitter {
     }
   }
 
-  bool has_halting() const { return loop_ != kNoValue && g_.node(loop_).attrs.count("recipe"); }
-
-  // ---- shapes as C++ expressions (S is the run-time sequence length)
-
-  std::string count_of(const Type& t, size_t dims) const {
-    int64_t fixed = 1;
-    bool seq = false;
-    for (size_t i = 0; i < dims; ++i) {
-      if (t.dims[i] == kSeqDim) seq = true;
-      else fixed *= t.dims[i];
+  // Values read by slice_cols: the fused q|k|v projection, whose width is named as such.
+  void find_sliced(const std::vector<ValueId>& block) {
+    for (ValueId id : block) {
+      const Node& n = g_.node(id);
+      if (n.kind == OpKind::kSliceCols) sliced_.insert(n.operands[0]);
+      if (n.region) find_sliced(n.region->nodes);
     }
-    if (!seq) return std::to_string(fixed);
-    return fixed == 1 ? "S" : "S * " + std::to_string(fixed);
   }
-  std::string count(ValueId id) const { return count_of(g_.node(id).type, g_.node(id).type.dims.size()); }
-  std::string rows(ValueId id) const { return count_of(g_.node(id).type, g_.node(id).type.dims.size() - 1); }
+
+  bool has_halting() const { return loop_ != kNoValue && g_.node(loop_).attrs.count("recipe"); }
+  int64_t loop_bound() const { return loop_ != kNoValue ? attr_int(g_.node(loop_), "bound") : 0; }
+
+  // ---- sizes as C++ expressions: S is the run-time sequence length, the rest named dimensions
+
+  // Dimension i of `id`'s type: a head layout [rows, heads, head_dim] names its heads and head
+  // size; otherwise the last dimension is a width and the others rows.
   std::string dim(ValueId id, size_t i) const {
-    const int64_t d = g_.node(id).type.dims.at(i);
-    return d == kSeqDim ? "S" : std::to_string(d);
+    const Node& n = g_.node(id);
+    const int64_t d = n.type.dims.at(i);
+    if (d == kSeqDim) return "S";
+    const ModelPart part = part_of(n.name);
+    const size_t rank = n.type.dims.size();
+    if (rank == 3 && i == 1) return dims_.name(d, DimRole::kHeads, part);
+    if (rank == 3 && i == 2) return dims_.name(d, DimRole::kHeadDim, part);
+    if (i + 1 < rank || n.type.dtype == DType::kI64) return dims_.name(d, DimRole::kRows, part);
+    return dims_.name(d, sliced_.count(id) ? DimRole::kQkvColumn : DimRole::kWidth, part);
   }
+  std::string product(ValueId id, size_t dims) const {
+    std::string s;
+    int64_t fixed = 1;
+    for (size_t i = 0; i < dims; ++i) {
+      const std::string d = dim(id, i);
+      if (d == "1") continue;
+      if (std::isdigit(static_cast<unsigned char>(d[0]))) {
+        fixed *= std::stoll(d);
+        continue;
+      }
+      s += (s.empty() ? "" : " * ") + d;
+    }
+    if (fixed != 1 || s.empty()) s += (s.empty() ? "" : " * ") + std::to_string(fixed);
+    return s;
+  }
+  std::string count(ValueId id) const { return product(id, g_.node(id).type.dims.size()); }
+  std::string rows(ValueId id) const { return product(id, g_.node(id).type.dims.size() - 1); }
   std::string last(ValueId id) const { return dim(id, g_.node(id).type.dims.size() - 1); }
+  std::string bytes(ValueId id) const {
+    const std::string size = std::string("sizeof(") + c_type(g_.node(id).type.dtype) + ")";
+    return count(id) == "1" ? size : count(id) + " * " + size;
+  }
+  // `base + rows * step`, dropping a factor of 1.
+  static std::string offset_into(const std::string& base, const std::string& rows, const std::string& step) {
+    if (rows == "0") return base;
+    return base + " + " + rows + (step == "1" ? "" : " * " + step);
+  }
 
   const std::string& x(ValueId id) const {
     const auto it = expr_.find(id);
@@ -162,21 +177,50 @@ class ModelEmitter {
     return name;
   }
 
+  // A view (passes/memory_plan.h: is_view): a pointer into its operand's bytes, no copy.
+  void declare_view(ValueId id, const std::string& address, Code& c) {
+    const Node& n = g_.node(id);
+    const std::string name = unique(n.name.empty() ? "view" : n.name);
+    c.line("const " + std::string(c_type(n.type.dtype)) + "* const " + name + " = " + address + ";  // " + type_to_string(n.type));
+    expr_[id] = name;
+  }
+
+  static bool emits_nothing(OpKind kind) {
+    return kind == OpKind::kInput || kind == OpKind::kWeight || kind == OpKind::kDequantize || kind == OpKind::kYield || kind == OpKind::kFusedNorm ||
+           kind == OpKind::kLoopResult;
+  }
+
   void emit_block(const std::vector<ValueId>& block, Code& c) {
     for (ValueId id : block) {
       const Node& n = g_.node(id);
-      if (n.kind == OpKind::kInput || n.kind == OpKind::kWeight || n.kind == OpKind::kDequantize || n.kind == OpKind::kYield) continue;
-      section_comment(n, c);
+      if (emits_nothing(n.kind)) continue;
+      if (n.kind != OpKind::kLoop) section_comment(n, c);
       emit_op(id, c);
     }
   }
 
-  // A blank line and a heading where the layer (or head) a node belongs to changes.
+  // The part of the model a node belongs to, as the heading its section gets.
+  std::string section_of(const Node& n) const {
+    std::vector<std::string> parts;
+    std::istringstream name(n.name);
+    for (std::string part; std::getline(name, part, '.');) parts.push_back(part);
+    const std::string head = parts.empty() ? "" : parts[0];
+    const std::string second = parts.size() > 1 ? parts[1] : "";
+    if (head == "embed") return "Embeddings: each token's row of the table";
+    if (head == "place") return "Placement: learned action and sufficiency tokens replace their placeholders";
+    if (head == "layers") return in_loop_ ? "Shared layer " + second + " (the loop block: the same weights every iteration)" : "Anchor layer " + second;
+    if (head == "heads" && second == "action") return "Action head: the action tokens -> this iteration's action chunk";
+    if (head == "heads" && second == "sufficiency") return "Sufficiency head: -> this iteration's halting score s(n)";
+    if (head == "heads") return "The heads' inputs: this iteration's action and sufficiency tokens";
+    if (head == "final_norm") return "Final norm: the hidden states after the loop";
+    if (head == "halting" || head == "action") return "Halting: p(n), the remaining mass, the selected iteration and its action";
+    return head;
+  }
+
+  // A blank line and a heading where the section a node belongs to changes.
   void section_comment(const Node& n, Code& c) {
-    std::string section = n.name.substr(0, n.name.find('.', n.name.find('.') + 1));
-    if (n.name.rfind("layers.", 0) != 0 && n.name.rfind("heads.", 0) != 0) section = n.name.substr(0, n.name.find('.'));
-    if (n.name.rfind("heads.", 0) == 0 && section.find("final_norm") != std::string::npos) section = "heads";
-    if (section == section_ || n.kind == OpKind::kLoop) return;
+    const std::string section = section_of(n);
+    if (section == section_ || section.empty()) return;
     section_ = section;
     c.blank();
     c.line("// " + section);
@@ -185,20 +229,12 @@ class ModelEmitter {
   void emit_op(ValueId id, Code& c) {
     const Node& n = g_.node(id);
     const auto& op = n.operands;
+    const ModelPart part = part_of(n.name);
     switch (n.kind) {
-      case OpKind::kEmbed: {
-        const std::string vocab = std::to_string(g_.node(op[0]).type.dims[0]);
-        c.line("if (int64_t bad = 0; !k::ids_in_range(" + x(op[1]) + ", " + count(op[1]) + ", " + vocab + ", &bad)) {");
-        c.line("  return fail(h, \"token id %lld at position %lld is outside the vocabulary of " + vocab + "\", static_cast<long long>(" +
-               x(op[1]) + "[bad]), static_cast<long long>(bad));");
-        c.line("}");
-        const std::string y = declare(id, c);
-        return c.line("k::embed(" + x(op[0]) + ", " + last(id) + ", " + x(op[1]) + ", " + count(op[1]) + ", " + y + ");");
-      }
+      case OpKind::kEmbed: return emit_embed(id, c);
       case OpKind::kRmsNorm: {
         const std::string y = declare(id, c);
-        return c.line("k::rms_norm(" + x(op[0]) + ", " + rows(id) + ", " + last(id) + ", " + x(op[1]) + ", " + double_literal(attr_float(n, "eps")) +
-                      ", " + y + ");");
+        return c.line("k::rms_norm(" + x(op[0]) + ", " + rows(id) + ", " + last(id) + ", " + x(op[1]) + ", " + double_literal(attr_float(n, "eps")) + ", " + y + ");");
       }
       case OpKind::kLayerNorm: {
         const std::string y = declare(id, c);
@@ -207,52 +243,39 @@ class ModelEmitter {
       }
       case OpKind::kLinear: {
         const std::string y = declare(id, c);
-        const Type& w = g_.node(op[1]).type;
-        return c.line("k::linear(kFast, " + x(op[0]) + ", " + rows(id) + ", " + std::to_string(w.dims[1]) + ", " + linear_weights(op[1]) + ", " +
-                      std::to_string(w.dims[0]) + ", " + (op.size() == 3 ? x(op[2]) : "nullptr") + ", " + y + ");");
+        return c.line("k::linear(" + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + linear_weights(op[1]) + ", " + last(id) + ", " +
+                      (op.size() == 3 ? x(op[2]) : "nullptr") + ", " + y + ");");
       }
       case OpKind::kGateUpSwiglu: {
         const std::string y = declare(id, c);
-        const Type& w = g_.node(op[1]).type;
-        note_scratch(kernels::gate_up_swiglu_scratch_floats(w.dims[0] / 2));
-        return c.line("k::gate_up_swiglu(kFast, " + x(op[0]) + ", " + rows(id) + ", " + std::to_string(w.dims[1]) + ", " + linear_weights(op[1]) +
-                      ", " + std::to_string(w.dims[0] / 2) + ", " + (op.size() == 3 ? x(op[2]) : "nullptr") + ", scratch, " + y + ");");
+        const int64_t f = g_.node(op[1]).type.dims[0] / 2;
+        note_scratch(kernels::gate_up_swiglu_scratch_floats(f));
+        return c.line("k::gate_up_swiglu(" + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + linear_weights(op[1]) + ", " +
+                      dims_.name(f, DimRole::kWidth, part) + ", " + (op.size() == 3 ? x(op[2]) : "nullptr") + ", scratch, " + y + ");");
       }
       case OpKind::kAdd: {
         const std::string y = declare(id, c);
-        if (count(op[1]) == count(id)) return c.line("k::add(" + x(op[0]) + ", " + x(op[1]) + ", " + y + ", " + count(id) + ");");
+        if (g_.node(op[1]).type.dims == n.type.dims) return c.line("k::add(" + x(op[0]) + ", " + x(op[1]) + ", " + y + ", " + count(id) + ");");
         return c.line("k::add_repeated(" + x(op[0]) + ", " + count(id) + ", " + x(op[1]) + ", " + count(op[1]) + ", " + y + ");");
       }
       case OpKind::kAddRmsNorm: return emit_add_rms_norm(id, c);
-      case OpKind::kFusedNorm: return;  // declared and written by its add_rms_norm
       case OpKind::kMul: return unary_or_binary(id, "k::mul", true, c);
       case OpKind::kRelu: return unary_or_binary(id, "k::relu", false, c);
       case OpKind::kSigmoid: return unary_or_binary(id, "k::sigmoid", false, c);
       case OpKind::kSilu: return unary_or_binary(id, "k::silu", false, c);
       case OpKind::kGelu: return unary_or_binary(id, "k::gelu", false, c);
       case OpKind::kGeluTanh: return unary_or_binary(id, "k::gelu_tanh", false, c);
-      case OpKind::kReshape: {
-        const std::string y = declare(id, c);
-        return c.line("std::memcpy(" + y + ", " + x(op[0]) + ", " + bytes(id) + ");");
-      }
+      case OpKind::kReshape: return declare_view(id, x(op[0]), c);
+      case OpKind::kSliceRows: return declare_view(id, offset_into(x(op[0]), std::to_string(attr_int(n, "start")), last(id)), c);
+      case OpKind::kSelectRow: return emit_select_row(id, c);
       case OpKind::kRope: return emit_rope(id, c);
       case OpKind::kAttention: return emit_attention(id, c);
-      case OpKind::kTokenPositions: {
-        const std::string ids = constant_array(n.name + ".ids", attr_ints(n, "token_ids"));
-        const std::string count_text = std::to_string(attr_int(n, "count"));
-        const std::string y = declare(id, c);
-        c.line("if (const int64_t found = k::token_positions(" + x(op[0]) + ", S, " + ids + ", " + std::to_string(attr_ints(n, "token_ids").size()) + ", " +
-               y + ", " + count_text + "); found != " + count_text + ") {");
-        c.line("  return fail(h, \"input_ids hold %lld tokens with id " + int_list(attr_ints(n, "token_ids")) + " (" + n.name +
-               ") but the model needs exactly " + count_text + "\", static_cast<long long>(found));");
-        return c.line("}");
-      }
+      case OpKind::kTokenPositions: return emit_token_positions(id, c);
       case OpKind::kTokenTypes: {
         const std::string action = constant_array(n.name + ".action_ids", attr_ints(n, "action_ids"));
         const std::string sufficiency = constant_array(n.name + ".sufficiency_ids", attr_ints(n, "sufficiency_ids"));
         const std::string y = declare(id, c);
-        return c.line("k::token_types(" + x(op[0]) + ", S, " + action + ", " + std::to_string(attr_ints(n, "action_ids").size()) + ", " + sufficiency +
-                      ", " + std::to_string(attr_ints(n, "sufficiency_ids").size()) + ", " + y + ");");
+        return c.line("k::token_types(" + x(op[0]) + ", S, " + action + ", std::size(" + action + "), " + sufficiency + ", std::size(" + sufficiency + "), " + y + ");");
       }
       case OpKind::kGatherRows: {
         const std::string y = declare(id, c);
@@ -260,40 +283,62 @@ class ModelEmitter {
       }
       case OpKind::kScatterRows: {
         const std::string y = declare(id, c);
-        c.line("if (!k::scatter_rows(" + x(op[0]) + ", " + dim(id, 0) + ", " + last(id) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + count(op[2]) + ", " +
-               y + ")) {");
-        c.line("  return fail(h, \"" + n.name + ": a row is outside the sequence\");");
+        c.line("if (!k::scatter_rows(" + x(op[0]) + ", " + dim(id, 0) + ", " + last(id) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + count(op[2]) + ", " + y + ")) {");
+        c.line("  return h.fail(\"" + n.name + ": a row is outside the sequence\");");
         return c.line("}");
       }
       case OpKind::kMeanRows: {
         const std::string y = declare(id, c);
         return c.line("k::mean_rows(" + x(op[0]) + ", " + dim(op[0], 0) + ", " + last(id) + ", " + y + ");");
       }
-      case OpKind::kSliceRows: {
-        const std::string y = declare(id, c);
-        return c.line("std::memcpy(" + y + ", " + x(op[0]) + " + " + std::to_string(attr_int(n, "start")) + " * " + last(id) + ", " + bytes(id) + ");");
-      }
       case OpKind::kSliceCols: {
         const std::string y = declare(id, c);
-        return c.line("k::slice_cols(" + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + std::to_string(attr_int(n, "start")) + ", " + last(id) +
-                      ", " + y + ");");
+        const auto column = [&](int64_t v) { return dims_.name(v, DimRole::kQkvColumn, part); };
+        return c.line("k::slice_cols(" + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + column(attr_int(n, "start")) + ", " +
+                      column(attr_int(n, "count")) + ", " + y + ");");
       }
       case OpKind::kLoopIndexEncoding: {
         const std::string y = declare(id, c);
         return c.line("k::loop_index_encoding(" + x(op[0]) + " + 1, " + last(id) + ", " + double_literal(attr_float(n, "base")) + ", " + y + ");");
       }
-      case OpKind::kSelectRow: {
-        const std::string y = declare(id, c);
-        const int64_t base = n.attrs.count("index_base") ? attr_int(n, "index_base") : 1;
-        const std::string row = base == 0 ? x(op[1]) : "(" + x(op[1]) + " - " + std::to_string(base) + ")";
-        return c.line("std::memcpy(" + y + ", " + x(op[0]) + " + " + row + " * " + count(id) + ", " + bytes(id) + ");");
-      }
       case OpKind::kLoop: return emit_loop(id, c);
-      case OpKind::kLoopResult: return;  // declared before the loop, which writes it
       case OpKind::kLoopHalting: return emit_loop_halting(id, c);
       default: break;
     }
     throw InputError("codegen: op " + std::string(op_kind_name(n.kind)) + " ('" + n.name + "') has no generated form");
+  }
+
+  void emit_embed(ValueId id, Code& c) {
+    const auto& op = g_.node(id).operands;
+    const int64_t vocab = g_.node(op[0]).type.dims[0];
+    c.line("if (int64_t bad = 0; !k::ids_in_range(" + x(op[1]) + ", " + count(op[1]) + ", " + dims_.name(vocab, DimRole::kVocab, ModelPart::kDecoder) + ", &bad)) {");
+    c.line("  return h.fail(\"token id %lld at position %lld is outside the vocabulary of " + std::to_string(vocab) + "\", static_cast<long long>(" + x(op[1]) +
+           "[bad]), static_cast<long long>(bad));");
+    c.line("}");
+    const std::string y = declare(id, c);
+    c.line("k::embed(" + x(op[0]) + ", " + last(id) + ", " + x(op[1]) + ", " + count(op[1]) + ", " + y + ");");
+  }
+
+  void emit_token_positions(ValueId id, Code& c) {
+    const Node& n = g_.node(id);
+    const std::string ids = constant_array(n.name + ".ids", attr_ints(n, "token_ids"));
+    const std::string wanted = dims_.name(attr_int(n, "count"), DimRole::kRows, ModelPart::kDecoder);
+    const std::string y = declare(id, c);
+    c.line("if (const int64_t found = k::token_positions(" + x(n.operands[0]) + ", S, " + ids + ", std::size(" + ids + "), " + y + ", " + wanted +
+           "); found != " + wanted + ") {");
+    c.line("  return h.fail(\"input_ids hold %lld tokens with id " + int_list(attr_ints(n, "token_ids")) + " (" + n.name + ") but the model needs exactly " +
+           std::to_string(attr_int(n, "count")) + "\", static_cast<long long>(found));");
+    c.line("}");
+  }
+
+  // One row of a stack (the loop's per-iteration outputs, a folded table): a view. The row index
+  // is 1-based unless the op says otherwise.
+  void emit_select_row(ValueId id, Code& c) {
+    const Node& n = g_.node(id);
+    const int64_t base = n.attrs.count("index_base") ? attr_int(n, "index_base") : 1;
+    const std::string& index = x(n.operands[1]);
+    const std::string row = base == 0 ? index : "(" + index + " - " + std::to_string(base) + ")";
+    declare_view(id, offset_into(x(n.operands[0]), row, count(id)), c);
   }
 
   // The residual sum and, when its companion fused_norm is used, the normalized rows in one pass.
@@ -315,8 +360,6 @@ class ModelEmitter {
            ", " + sum + ", " + norm + ");");
   }
 
-  std::string bytes(ValueId id) const { return count(id) + " * sizeof(" + c_type(g_.node(id).type.dtype) + ")"; }
-
   void unary_or_binary(ValueId id, const std::string& kernel, bool binary, Code& c) {
     const auto& op = g_.node(id).operands;
     const std::string y = declare(id, c);
@@ -334,14 +377,15 @@ class ModelEmitter {
   void emit_rope(ValueId id, Code& c) {
     const Node& n = g_.node(id);
     const auto& op = n.operands;
-    const int64_t heads = n.type.dims[1], head_dim = n.type.dims[2];
+    const int64_t head_dim = n.type.dims[2];
     const kernels::RopeParams p = rope_params_of(n, head_dim);
     const std::string params = rope_constant(p);
     note_scratch(kernels::rope_scratch_floats(options_.max_seq_len, head_dim));
     const bool tables = op.size() == 4;
+    const std::string table_rows = tables ? dims_.name(g_.node(op[2]).type.dims[0], DimRole::kRopeRows, part_of(n.name)) : "0";
     const std::string y = declare(id, c);
-    c.line("k::rope(" + params + ", " + x(op[0]) + ", " + x(op[1]) + ", S, " + std::to_string(heads) + ", " + (tables ? x(op[2]) : "nullptr") + ", " +
-           (tables ? x(op[3]) : "nullptr") + ", " + (tables ? std::to_string(g_.node(op[2]).type.dims[0]) : "0") + ", scratch, " + y + ");");
+    c.line("k::rope(" + params + ", " + x(op[0]) + ", " + x(op[1]) + ", S, " + dim(id, 1) + ", " + (tables ? x(op[2]) : "nullptr") + ", " +
+           (tables ? x(op[3]) : "nullptr") + ", " + table_rows + ", scratch, " + y + ");");
   }
 
   // One named constant per distinct set of rope parameters.
@@ -377,8 +421,8 @@ class ModelEmitter {
     const int64_t kv_bound = g_.node(op[1]).type.dims[0] == kSeqDim ? options_.max_seq_len : g_.node(op[1]).type.dims[0];
     note_scratch(kernels::attention_scratch_floats(kv_bound, g_.node(op[0]).type.dims[2]));
     const std::string y = declare(id, c);
-    c.line("k::attention(kFast, " + x(op[0]) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + dim(op[0], 0) + ", " + dim(op[1], 0) + ", " + dim(op[0], 1) +
-           ", " + dim(op[1], 1) + ", " + dim(op[0], 2) + ", " + last(id) + ", " + float_literal(static_cast<float>(attr_float(n, "scale"))) + ",");
+    c.line("k::attention(" + x(op[0]) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + dim(op[0], 0) + ", " + dim(op[1], 0) + ", " + dim(op[0], 1) + ", " +
+           dim(op[1], 1) + ", " + dim(op[0], 2) + ", " + last(id) + ", " + float_literal(static_cast<float>(attr_float(n, "scale"))) + ",");
     c.line("             " + mask + ", " + y + ", scratch);");
   }
 
@@ -390,7 +434,8 @@ class ModelEmitter {
     const size_t carried = n.operands.size();
     const int64_t bound = attr_int(n, "bound");
     c.blank();
-    c.line("// loop: the shared block, up to " + std::to_string(bound) + " iterations" + (has_halting() ? "; the halting rule decides when to stop" : ""));
+    c.line("// The loop: the shared block, up to kIterations = " + std::to_string(bound) + " times" +
+           (has_halting() ? "; the halting rule decides when to stop" : ""));
     std::map<int64_t, std::string> results;  // loop_result index -> buffer
     for (ValueId user : g_.top()) {
       const Node& u = g_.node(user);
@@ -401,26 +446,15 @@ class ModelEmitter {
       c.line("std::memcpy(" + arg + ", " + x(n.operands[i]) + ", " + bytes(body.args[i]) + ");");
     }
     expr_[body.args[carried]] = "it";
-    if (has_halting()) c.line("h->halting.reset(recipe);");
+    if (has_halting()) c.line("h.halting.reset(recipe);");
     c.line("int64_t iterations = 0;");
-    c.line("for (int64_t it = 0; it < " + std::to_string(bound) + "; ++it) {");
+    c.line("for (int64_t it = 0; it < kIterations; ++it) {");
     c.indent++;
+    in_loop_ = true;
     section_.clear();
     emit_block(body.nodes, c);
-    const Node& yield = g_.node(body.nodes.back());
-    c.blank();
-    c.line("// this iteration's outputs, then the carried state for the next");
-    for (size_t e = carried; e < yield.operands.size(); ++e) {
-      const auto r = results.find(static_cast<int64_t>(e));
-      if (r == results.end()) continue;
-      c.line("std::memcpy(" + r->second + " + it * " + count(yield.operands[e]) + ", " + x(yield.operands[e]) + ", " + bytes(yield.operands[e]) + ");");
-    }
-    for (size_t i = 0; i < carried; ++i) c.line("std::memcpy(" + x(body.args[i]) + ", " + x(yield.operands[i]) + ", " + bytes(body.args[i]) + ");");
-    c.line("iterations = it + 1;");
-    if (has_halting()) {
-      c.line("h->halting.push(" + x(yield.operands[static_cast<size_t>(attr_int(n, "halting_index"))]) + "[0]);");
-      c.line("if (h->halting.should_stop()) break;");
-    }
+    emit_loop_end(n, results, c);
+    in_loop_ = false;
     c.indent--;
     c.line("}");
     for (size_t i = 0; i < carried; ++i) {
@@ -430,31 +464,51 @@ class ModelEmitter {
     section_.clear();
   }
 
+  // An iteration's end: its outputs onto their stacks, the carried state for the next, the halting rule.
+  void emit_loop_end(const Node& loop, const std::map<int64_t, std::string>& results, Code& c) {
+    const Region& body = *loop.region;
+    const size_t carried = loop.operands.size();
+    const Node& yield = g_.node(body.nodes.back());
+    c.blank();
+    c.line("// This iteration's outputs, then the carried state for the next");
+    for (size_t e = carried; e < yield.operands.size(); ++e) {
+      const auto r = results.find(static_cast<int64_t>(e));
+      if (r == results.end()) continue;
+      c.line("std::memcpy(" + offset_into(r->second, "it", count(yield.operands[e])) + ", " + x(yield.operands[e]) + ", " + bytes(yield.operands[e]) + ");");
+    }
+    for (size_t i = 0; i < carried; ++i) c.line("std::memcpy(" + x(body.args[i]) + ", " + x(yield.operands[i]) + ", " + bytes(body.args[i]) + ");");
+    c.line("iterations = it + 1;");
+    if (has_halting()) {
+      c.line("h.halting.push(" + x(yield.operands[static_cast<size_t>(attr_int(loop, "halting_index"))]) + "[0]);");
+      c.line("if (h.halting.should_stop()) break;");
+    }
+  }
+
   void emit_loop_halting(ValueId id, Code& c) {
     const Node& n = g_.node(id);
     const std::string& field = attr_string(n, "field");
     if (field == "selected_iteration" || field == "iterations_run") {
       const std::string name = unique(n.name);
-      c.line("const int64_t " + name + " = " + (field == "selected_iteration" ? "h->halting.selected()" : "h->halting.iterations()") + ";");
+      c.line("const int64_t " + name + " = " + (field == "selected_iteration" ? "h.halting.selected()" : "h.halting.iterations()") + ";");
       expr_[id] = name;
       scalar_[id] = true;
       return;
     }
     const std::string y = declare(id, c);
-    const std::string source = field == "p" ? "h->halting.p()" : "h->halting.remaining()";
+    const std::string source = field == "p" ? "h.halting.p()" : "h.halting.remaining()";
     c.line("for (size_t i = 0; i < " + source + ".size(); ++i) " + y + "[i] = static_cast<float>(" + source + "[i]);");
   }
 
   // ---- outputs and their run-time shapes
 
-  // The shape of output `id` as C++ expressions over the outputs struct (o->...).
-  std::vector<std::string> output_shape(ValueId id) const {
+  // The shape of output `id`: sizes, or the runtime's markers for sizes known after the step.
+  std::vector<std::string> output_dims(ValueId id) const {
     const Node& n = g_.node(id);
     std::vector<std::string> dims;
-    for (int64_t d : n.type.dims) dims.push_back(d == kSeqDim ? "o->shape_seq_len" : std::to_string(d));
+    for (int64_t d : n.type.dims) dims.push_back(d == kSeqDim ? "kSeqLenDim" : std::to_string(d));
     const bool stacked = n.kind == OpKind::kLoopResult && attr_int(n, "index") >= static_cast<int64_t>(g_.node(n.operands[0]).operands.size());
-    if (stacked || (n.kind == OpKind::kLoopHalting && attr_string(n, "field") == "p")) dims[0] = "o->shape_iterations";
-    if (n.kind == OpKind::kLoopHalting && attr_string(n, "field") == "remaining") dims[0] = "o->shape_iterations + 1";
+    if (stacked || (n.kind == OpKind::kLoopHalting && attr_string(n, "field") == "p")) dims[0] = "kIterationsDim";
+    if (n.kind == OpKind::kLoopHalting && attr_string(n, "field") == "remaining") dims[0] = "kIterationsPlusOneDim";
     return dims;
   }
 
@@ -462,14 +516,14 @@ class ModelEmitter {
 
   void emit_outputs(Code& c) {
     c.blank();
-    c.line("out->shape_seq_len = S;");
-    if (loop_ != kNoValue) c.line("out->shape_iterations = iterations;");
+    c.line("out.shape_seq_len = S;");
+    c.line(loop_ != kNoValue ? "out.shape_iterations = iterations;" : "out.shape_iterations = 0;");
     for (size_t i = 0; i < g_.outputs().size(); ++i) {
       const ValueId id = g_.outputs()[i].second;
       if (g_.node(id).kind == OpKind::kWeight || g_.node(id).kind == OpKind::kInput) {
         throw InputError("codegen: output '" + g_.outputs()[i].first + "' is a constant or an input; generated runtimes output computed values");
       }
-      c.line("out->" + output_field_[i] + " = " + x(id) + ";");
+      c.line("out." + output_field_[i] + " = " + x(id) + ";");
     }
     c.line("return 0;");
   }
@@ -477,8 +531,10 @@ class ModelEmitter {
   std::string output_decl(size_t i) const {
     const ValueId id = g_.outputs()[i].second;
     const Node& n = g_.node(id);
+    static const std::map<std::string, std::string> readable = {
+        {"kSeqLenDim", "seq_len"}, {"kIterationsDim", "iterations"}, {"kIterationsPlusOneDim", "iterations + 1"}};
     std::string shape;
-    for (const auto& d : output_shape(id)) shape += (shape.empty() ? "" : ", ") + (d.rfind("o->", 0) == 0 ? d.substr(9) : d);
+    for (const auto& d : output_dims(id)) shape += (shape.empty() ? "" : ", ") + (readable.count(d) ? readable.at(d) : d);
     if (is_scalar(id)) return "  int64_t " + output_field_[i] + ";  /* " + g_.outputs()[i].first + ": i64[] */";
     return "  const " + std::string(c_type(n.type.dtype)) + "* " + output_field_[i] + ";  /* " + g_.outputs()[i].first + ": " +
            std::string(dtype_name(n.type.dtype)) + "[" + shape + "] */";
@@ -487,9 +543,11 @@ class ModelEmitter {
   std::string policy_header() const;
   std::string placeholder_macros() const;
   std::string model_source(const std::string& forward);
+  std::string tensor_tables() const;
+  std::string model_info() const;
+  std::string field_switches() const;
   std::string weights_struct() const;
   std::string bind_weights();
-  std::string api() const;
   std::string summary() const;
   std::string recipe_literal() const;
 
@@ -498,22 +556,24 @@ class ModelEmitter {
   const std::map<ValueId, ConstantUse>& uses_;
   EmitOptions options_;
   MemoryPlan plan_;
+  DimensionNames dims_;
   std::map<ValueId, int64_t> offset_;
   std::map<ValueId, std::string> expr_, plain_, linear_, input_field_;
   std::map<ValueId, bool> scalar_;
+  std::set<ValueId> sliced_;
   std::vector<ValueId> inputs_;
   std::vector<std::string> output_field_;
   std::set<std::string> used_;
   std::map<std::string, std::string> rope_constants_;
   std::ostringstream constants_;
   std::string section_;
+  bool in_loop_ = false;
   int64_t scratch_floats_ = 0;
   int64_t decoded_floats_ = 0;
   int64_t panel_scratch_floats_ = 0;
   ValueId loop_ = kNoValue;
   HaltingRecipe default_recipe_;
 };
-
 
 // ---- the files around the forward pass
 
@@ -560,54 +620,36 @@ std::string wrap_comment(const std::string& text, const std::string& prefix) {
   return out + line + "\n";
 }
 
+// policy.h: the model's constants and the fields of its inputs and outputs; the functions are
+// the runtime's (runtime/policy_api.h), the same for every model.
 std::string ModelEmitter::policy_header() const {
   std::ostringstream h;
   h << "/* Generated by `loopvla codegen` from " << options_.source << ". Do not edit: regenerate instead.\n";
   h << wrap_comment(summary(), " *");
-  h << " *\n * The C API of this model's runtime: policy_open maps and checks the packed weights once;\n"
-       " * policy_step runs one control step without heap allocation or I/O; policy_close frees.\n */\n";
-  h << "#ifndef LOOPVLA_POLICY_H\n#define LOOPVLA_POLICY_H\n\n#include <stddef.h>\n#include <stdint.h>\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n";
+  h << " *\n * This model's half of the C API: its sizes and the fields of its inputs and outputs. The\n"
+       " * functions (policy_open, policy_step, policy_close, ...) are declared in runtime/policy_api.h,\n"
+       " * the same for every model.\n */\n";
+  h << "#ifndef LOOPVLA_POLICY_H\n#define LOOPVLA_POLICY_H\n\n#include \"runtime/policy_api.h\"\n\n";
   const auto attr_or = [&](const char* key, int64_t fallback) {
     const auto it = g_.attrs().find(key);
     return it == g_.attrs().end() ? fallback : std::get<int64_t>(it->second);
   };
   h << "#define POLICY_MAX_SEQ_LEN " << options_.max_seq_len << "  /* S bound */\n";
-  h << "#define POLICY_MAX_ITERATIONS " << (loop_ != kNoValue ? attr_int(g_.node(loop_), "bound") : 0) << "  /* N: the loop's bound (0: no loop) */\n";
+  h << "#define POLICY_MAX_ITERATIONS " << loop_bound() << "  /* N: the loop's bound (0: no loop) */\n";
   h << "#define POLICY_IMAGE_TOKEN_ID " << attr_or("image_token_id", -1) << "  /* M-RoPE image placeholder id (-1: none) */\n";
   // The same default as complete_inputs (importer/model_loader.cpp), so both compute the same ids.
   h << "#define POLICY_SPATIAL_MERGE " << std::max<int64_t>(1, attr_or("spatial_merge_size", 2)) << "\n";
   h << placeholder_macros() << "\n";
-  h << "typedef struct policy_handle policy_handle;\n\n";
-  h << "/* One control step's inputs; S = seq_len. */\ntypedef struct policy_inputs {\n  int64_t seq_len;\n";
+  h << "/* One control step's inputs; S = seq_len. */\nstruct policy_inputs {\n  int64_t seq_len;\n";
   for (ValueId id : inputs_) {
     const Node& n = g_.node(id);
     h << "  const " << c_type(n.type.dtype) << "* " << input_field_.at(id) << ";  /* " << type_to_string(n.type) << " */\n";
   }
-  h << "} policy_inputs;\n\n";
-  h << "/* A step's outputs: pointers into the handle, valid until the next step or policy_close. */\ntypedef struct policy_outputs {\n";
+  h << "};\n\n";
+  h << "/* A step's outputs: pointers into the handle, valid until the next step or policy_close. */\nstruct policy_outputs {\n";
   h << "  int64_t shape_seq_len;     /* S of the step */\n  int64_t shape_iterations;  /* iterations the loop ran */\n";
   for (size_t i = 0; i < output_field_.size(); ++i) h << output_decl(i) << "\n";
-  h << "} policy_outputs;\n\n";
-  h << "typedef enum policy_recipe_kind { POLICY_RECIPE_FIXED = 0, POLICY_RECIPE_OPTIMAL = 1, POLICY_RECIPE_ADAPTIVE = 2 } policy_recipe_kind;\n";
-  h << "typedef struct policy_recipe {\n  policy_recipe_kind kind;\n  int64_t fixed_iteration;  /* fixed:k, 1..N */\n  double theta;             /* adaptive:theta, (0, 1] */\n} policy_recipe;\n\n";
-  h << "/* Maps the packed weights file and checks its header, layout and checksum. NULL on failure, the\n"
-       " * reason in error (error_size > 0). */\n"
-       "policy_handle* policy_open(const char* weights_path, char* error, size_t error_size);\n"
-       "/* One control step: 0 on success, else non-zero and policy_last_error says why. recipe NULL: the\n"
-       " * model's default. Worst case: N iterations; no heap allocation, no I/O. */\n"
-       "int policy_step(policy_handle* handle, const policy_inputs* inputs, const policy_recipe* recipe, policy_outputs* outputs);\n"
-       "const char* policy_last_error(const policy_handle* handle);\n"
-       "void policy_close(policy_handle* handle);\n\n"
-       "/* \"fixed:K\", \"optimal\", \"adaptive\" or \"adaptive:THETA\"; 0 on success. */\n"
-       "int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size);\n"
-       "policy_recipe policy_default_recipe(void);\n\n"
-       "/* Inputs and outputs by index, for generic tools (the policy program). */\n"
-       "typedef enum policy_dtype { POLICY_F32 = 0, POLICY_I64 = 1 } policy_dtype;\n"
-       "typedef struct policy_tensor {\n  const char* name;\n  policy_dtype dtype;\n  int rank;\n  int64_t shape[8]; /* input specs: -1 is S */\n  const void* data;\n} policy_tensor;\n"
-       "int policy_input_count(void);\npolicy_tensor policy_input_spec(int index);\n"
-       "int policy_set_input(policy_inputs* inputs, int index, const void* data);\n"
-       "int policy_output_count(void);\npolicy_tensor policy_output(const policy_outputs* outputs, int index);\n\n"
-       "#ifdef __cplusplus\n}\n#endif\n\n#endif\n";
+  h << "};\n\n#endif\n";
   return h.str();
 }
 
@@ -692,6 +734,65 @@ std::string ModelEmitter::bind_weights() {
   return out.str();
 }
 
+// The inputs' and outputs' names, dtypes and shapes, for the C API's tensor-spec queries.
+std::string ModelEmitter::tensor_tables() const {
+  const auto spec = [&](const std::string& name, ValueId id, const std::vector<std::string>& dims) {
+    std::string shape;
+    for (const auto& d : dims) shape += (shape.empty() ? "" : ", ") + d;
+    return "    {\"" + name + "\", " + (g_.node(id).type.dtype == DType::kI64 ? "POLICY_I64" : "POLICY_F32") + ", " + std::to_string(dims.size()) + ", {" +
+           shape + "}},\n";
+  };
+  std::ostringstream t;
+  t << "constexpr TensorSpec kInputs[] = {\n";
+  for (ValueId id : inputs_) {
+    std::vector<std::string> dims;
+    for (int64_t d : g_.node(id).type.dims) dims.push_back(d == kSeqDim ? "kSeqLenDim" : std::to_string(d));
+    t << spec(attr_string(g_.node(id), "name"), id, dims);
+  }
+  t << "};\nconstexpr TensorSpec kOutputs[] = {\n";
+  for (const auto& [name, id] : g_.outputs()) t << spec(name, id, output_dims(id));
+  t << "};\n";
+  return t.str();
+}
+
+std::string ModelEmitter::model_info() const {
+  std::ostringstream m;
+  m << "const ModelInfo kModel = {\n"
+    << "    .max_seq_len = kMaxSeq,\n"
+    << "    .iterations = kIterations,\n"
+    << "    .default_recipe = " << recipe_literal() << ",\n";
+  char hash[32];
+  std::snprintf(hash, sizeof hash, "0x%016llxull", static_cast<unsigned long long>(layout_.hash));
+  m << "    .layout_hash = " << hash << ",  // of the packed weights' table bind_weights reads\n"
+    << "    .arena_bytes = " << plan_.arena_bytes << ",  // the memory plan at S = kMaxSeq\n"
+    << "    .scratch_floats = " << scratch_floats_ << ",\n"
+    << "    .decoded_floats = " << decoded_floats_ << ",  // quantized weights read as floats, decoded at open\n"
+    << "    .panel_scratch_floats = " << panel_scratch_floats_ << ",  // quantized linears' dequantized panels\n"
+    << "    .inputs = kInputs,\n"
+    << "    .outputs = kOutputs,\n"
+    << "};\n";
+  return m.str();
+}
+
+// The fields of policy_inputs and policy_outputs by index, for the C API's generic queries.
+std::string ModelEmitter::field_switches() const {
+  std::ostringstream a;
+  a << "const void* input_data(const policy_inputs& in, int index) {\n  switch (index) {\n";
+  for (size_t i = 0; i < inputs_.size(); ++i) a << "    case " << i << ": return in." << input_field_.at(inputs_[i]) << ";\n";
+  a << "    default: return nullptr;\n  }\n}\n\n";
+  a << "void set_input(policy_inputs& in, int index, const void* data) {\n  switch (index) {\n";
+  for (size_t i = 0; i < inputs_.size(); ++i) {
+    a << "    case " << i << ": in." << input_field_.at(inputs_[i]) << " = static_cast<const " << c_type(g_.node(inputs_[i]).type.dtype) << "*>(data); return;\n";
+  }
+  a << "    default: return;\n  }\n}\n\n";
+  a << "const void* output_data(const policy_outputs& out, int index) {\n  switch (index) {\n";
+  for (size_t i = 0; i < output_field_.size(); ++i) {
+    a << "    case " << i << ": return " << (is_scalar(g_.outputs()[i].second) ? "&out." : "out.") << output_field_[i] << ";\n";
+  }
+  a << "    default: return nullptr;\n  }\n}\n";
+  return a.str();
+}
+
 std::string ModelEmitter::model_source(const std::string& forward) {
   const std::string bind = bind_weights();
   std::ostringstream m;
@@ -699,111 +800,35 @@ std::string ModelEmitter::model_source(const std::string& forward) {
   m << wrap_comment(summary(), "//");
   m << "//\n// The forward pass calls the runtime kernels (runtime/kernels.h) on buffers of one arena whose\n"
        "// offsets come from the memory plan; the loop below is the IR's loop, its break the halting rule\n"
-       "// (runtime/halting.h). Outputs are bit-identical to `loopvla run` on the same model file.\n";
-  m << "#include <cstdarg>\n#include <cstdio>\n#include <cstring>\n#include <exception>\n#include <vector>\n\n"
-       "#include \"policy.h\"\n#include \"runtime/error.h\"\n#include \"runtime/halting.h\"\n#include \"runtime/kernels.h\"\n#include \"runtime/packed_weights.h\"\n\n";
-  m << "namespace {\n\nnamespace k = loopvla::kernels;\nconstexpr k::Mode kFast = k::Mode::kFast;\n\n";
-  m << "constexpr int64_t kMaxSeq = " << options_.max_seq_len << ";\n";
-  m << "constexpr int64_t kIterations = " << (loop_ != kNoValue ? attr_int(g_.node(loop_), "bound") : 0) << ";\n";
-  m << "constexpr int64_t kArenaBytes = " << plan_.arena_bytes << ";\n";
-  m << "constexpr int64_t kScratchFloats = " << std::max<int64_t>(scratch_floats_, 1) << ";\n";
-  m << "constexpr int64_t kDecodedFloats = " << std::max<int64_t>(decoded_floats_, 1) << ";  // quantized weights read as floats, decoded at open\n";
-  m << "constexpr int64_t kPanelScratchFloats = " << std::max<int64_t>(panel_scratch_floats_, 1) << ";  // quantized linears' dequantized panels\n";
-  char hash[32];
-  std::snprintf(hash, sizeof hash, "0x%016llxull", static_cast<unsigned long long>(layout_.hash));
-  m << "constexpr uint64_t kLayoutHash = " << hash << ";  // of the packed weights' table below\n";
-  m << "constexpr policy_recipe kDefaultRecipe = " << recipe_literal() << ";\n\n";
+       "// (runtime/halting.h). The C API around it is runtime/policy_api.cpp. Outputs are bit-identical to\n"
+       "// `loopvla run` on the same model file.\n";
+  m << "#include <cstring>\n#include <iterator>\n#include <memory>\n#include <vector>\n\n"
+       "#include \"policy.h\"\n#include \"runtime/kernels.h\"\n#include \"runtime/policy_model.h\"\n\n";
+  m << "namespace loopvla::policy {\nnamespace {\n\nnamespace k = kernels;\n\n";
+  m << "constexpr int64_t kMaxSeq = " << options_.max_seq_len << ";  // S bound\n";
+  m << "constexpr int64_t kIterations = " << loop_bound() << ";  // N: the loop's bound\n";
+  m << dims_.declarations() << "\n";
   m << constants_.str() << "\n";
+  m << tensor_tables() << "\n";
   m << weights_struct() << "\n";
   m << "const float* floats_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const float*>(payload + offset); }\n"
        "[[maybe_unused]] const uint8_t* bytes_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const uint8_t*>(payload + offset); }\n"
        "float* f32(std::byte* arena, int64_t offset) { return reinterpret_cast<float*>(arena + offset); }\n"
        "[[maybe_unused]] int64_t* i64(std::byte* arena, int64_t offset) { return reinterpret_cast<int64_t*>(arena + offset); }\n\n";
   m << bind << "\n";
-  m << "loopvla::HaltingRecipe halting_recipe(const policy_recipe& r) {\n  loopvla::HaltingRecipe out;\n"
-       "  out.kind = r.kind == POLICY_RECIPE_FIXED ? loopvla::HaltingRecipe::Kind::kFixed\n"
-       "             : r.kind == POLICY_RECIPE_OPTIMAL ? loopvla::HaltingRecipe::Kind::kOptimal : loopvla::HaltingRecipe::Kind::kAdaptive;\n"
-       "  out.fixed_iteration = r.fixed_iteration;\n  out.theta = r.theta;\n  return out;\n}\n\n";
+  m << "// An open model: the runtime's buffers (policy_handle) and this model's weights in the mapped file.\n"
+       "struct Model final : policy_handle {\n"
+       "  explicit Model(const char* weights_path) : policy_handle(weights_path, kModel) {\n"
+       "    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);\n  }\n  Weights w;\n};\n\n";
   m << "}  // namespace\n\n";
-  m << "struct policy_handle {\n"
-       "  explicit policy_handle(const char* path)\n"
-       "      : file(path, kLayoutHash), arena_storage(kArenaBytes + 64), scratch(kScratchFloats), decoded(kDecodedFloats),\n"
-       "        panel_scratch(kPanelScratchFloats),\n"
-       "        halting(halting_recipe(kDefaultRecipe), kIterations > 0 ? kIterations : 1) {\n"
-       "    const auto address = reinterpret_cast<uintptr_t>(arena_storage.data());\n"
-       "    arena = arena_storage.data() + (64 - address % 64) % 64;\n"
-       "    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);\n"
-       "  }\n"
-       "  loopvla::PackedWeights file;\n  std::vector<std::byte> arena_storage;\n  std::byte* arena = nullptr;\n"
-       "  std::vector<float> scratch;\n  std::vector<float> decoded;\n  std::vector<float> panel_scratch;\n  Weights w;\n  loopvla::HaltingState halting;\n  char error[512] = \"\";\n};\n\n";
-  m << "namespace {\n\n"
-       "int fail(policy_handle* h, const char* format, ...) {\n  va_list args;\n  va_start(args, format);\n"
-       "  std::vsnprintf(h->error, sizeof h->error, format, args);\n  va_end(args);\n  return 1;\n}\n\n";
-  m << "int forward(policy_handle* h, const policy_inputs* in, [[maybe_unused]] const loopvla::HaltingRecipe& recipe, policy_outputs* out) {\n"
-       "  const int64_t S = in->seq_len;\n  const Weights& w = h->w;\n  std::byte* const arena = h->arena;\n"
-       "  [[maybe_unused]] float* const scratch = h->scratch.data();\n";
-  m << forward << "}\n\n}  // namespace\n\n";
-  m << api();
+  m << model_info() << "\n";
+  m << "std::unique_ptr<policy_handle> open_model(const char* weights_path) { return std::make_unique<Model>(weights_path); }\n\n";
+  m << "int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] const HaltingRecipe& recipe, policy_outputs& out) {\n"
+       "  Model& h = static_cast<Model&>(handle);\n  const Weights& w = h.w;\n  const int64_t S = in.seq_len;\n  std::byte* const arena = h.arena;\n"
+       "  [[maybe_unused]] float* const scratch = h.scratch.data();\n";
+  m << forward << "}\n\n";
+  m << field_switches() << "\n}  // namespace loopvla::policy\n";
   return m.str();
-}
-
-std::string ModelEmitter::api() const {
-  std::ostringstream a;
-  a << "extern \"C\" {\n\n";
-  a << "policy_handle* policy_open(const char* weights_path, char* error, size_t error_size) {\n"
-       "  try {\n    return new policy_handle(weights_path);\n  } catch (const std::exception& e) {\n"
-       "    if (error != nullptr && error_size > 0) std::snprintf(error, error_size, \"%s\", e.what());\n    return nullptr;\n  }\n}\n\n";
-  a << "int policy_step(policy_handle* h, const policy_inputs* in, const policy_recipe* recipe, policy_outputs* out) {\n"
-       "  if (h == nullptr) return 1;\n"
-       "  if (in == nullptr || out == nullptr) return fail(h, \"policy_step: inputs and outputs must not be null\");\n"
-       "  if (in->seq_len < 1 || in->seq_len > kMaxSeq) {\n"
-       "    return fail(h, \"sequence length %lld is outside 1..%lld (the bound the code was generated for)\", static_cast<long long>(in->seq_len),\n"
-       "                static_cast<long long>(kMaxSeq));\n  }\n";
-  for (ValueId id : inputs_) {
-    a << "  if (in->" << input_field_.at(id) << " == nullptr) return fail(h, \"input '" << attr_string(g_.node(id), "name") << "' is not set\");\n";
-  }
-  a << "  const policy_recipe r = recipe != nullptr ? *recipe : kDefaultRecipe;\n"
-       "  if (r.kind != POLICY_RECIPE_FIXED && r.kind != POLICY_RECIPE_OPTIMAL && r.kind != POLICY_RECIPE_ADAPTIVE) return fail(h, \"recipe: unknown kind\");\n"
-       "  if (r.kind == POLICY_RECIPE_FIXED && (r.fixed_iteration < 1 || r.fixed_iteration > kIterations)) {\n"
-       "    return fail(h, \"recipe fixed:%lld: k must be within 1..%lld\", static_cast<long long>(r.fixed_iteration), static_cast<long long>(kIterations));\n  }\n"
-       "  if (r.kind == POLICY_RECIPE_ADAPTIVE && !(r.theta > 0.0 && r.theta <= 1.0)) return fail(h, \"recipe adaptive: theta must be in (0, 1]\");\n"
-       "  try {\n    return forward(h, in, halting_recipe(r), out);\n  } catch (const std::exception& e) {\n    return fail(h, \"%s\", e.what());\n  }\n}\n\n";
-  a << "const char* policy_last_error(const policy_handle* h) { return h != nullptr ? h->error : \"no handle\"; }\n\n"
-       "void policy_close(policy_handle* h) { delete h; }\n\n";
-  a << "int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size) {\n"
-       "  try {\n    const auto r = loopvla::HaltingRecipe::parse(text != nullptr ? text : \"\", kIterations);\n"
-       "    recipe->kind = r.kind == loopvla::HaltingRecipe::Kind::kFixed     ? POLICY_RECIPE_FIXED\n"
-       "                   : r.kind == loopvla::HaltingRecipe::Kind::kOptimal ? POLICY_RECIPE_OPTIMAL\n"
-       "                                                                     : POLICY_RECIPE_ADAPTIVE;\n"
-       "    recipe->fixed_iteration = r.fixed_iteration;\n    recipe->theta = r.theta;\n    return 0;\n"
-       "  } catch (const std::exception& e) {\n    if (error != nullptr && error_size > 0) std::snprintf(error, error_size, \"%s\", e.what());\n    return 1;\n  }\n}\n\n"
-       "policy_recipe policy_default_recipe(void) { return kDefaultRecipe; }\n\n";
-  a << "int policy_input_count(void) { return " << inputs_.size() << "; }\n\n";
-  a << "policy_tensor policy_input_spec(int index) {\n  switch (index) {\n";
-  for (size_t i = 0; i < inputs_.size(); ++i) {
-    const Node& n = g_.node(inputs_[i]);
-    a << "    case " << i << ": return {\"" << attr_string(n, "name") << "\", " << (n.type.dtype == DType::kI64 ? "POLICY_I64" : "POLICY_F32") << ", "
-      << n.type.dims.size() << ", {" << int_list(n.type.dims) << "}, nullptr};\n";
-  }
-  a << "    default: return {nullptr, POLICY_F32, 0, {}, nullptr};\n  }\n}\n\n";
-  a << "int policy_set_input(policy_inputs* in, int index, const void* data) {\n  switch (index) {\n";
-  for (size_t i = 0; i < inputs_.size(); ++i) {
-    const Node& n = g_.node(inputs_[i]);
-    a << "    case " << i << ": in->" << input_field_.at(inputs_[i]) << " = static_cast<const " << c_type(n.type.dtype) << "*>(data); return 0;\n";
-  }
-  a << "    default: return 1;\n  }\n}\n\n";
-  a << "int policy_output_count(void) { return " << output_field_.size() << "; }\n\n";
-  a << "policy_tensor policy_output(const policy_outputs* o, int index) {\n  switch (index) {\n";
-  for (size_t i = 0; i < output_field_.size(); ++i) {
-    const ValueId id = g_.outputs()[i].second;
-    const Node& n = g_.node(id);
-    std::string shape;
-    for (const auto& d : output_shape(id)) shape += (shape.empty() ? "" : ", ") + d;
-    a << "    case " << i << ": return {\"" << g_.outputs()[i].first << "\", " << (n.type.dtype == DType::kI64 ? "POLICY_I64" : "POLICY_F32") << ", "
-      << n.type.dims.size() << ", {" << shape << "}, " << (is_scalar(id) ? "&o->" : "o->") << output_field_[i] << "};\n";
-  }
-  a << "    default: return {nullptr, POLICY_F32, 0, {}, nullptr};\n  }\n}\n\n}  // extern \"C\"\n";
-  return a.str();
 }
 
 }  // namespace

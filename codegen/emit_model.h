@@ -1,6 +1,8 @@
-// The model-specific sources of a generated runtime: model.cpp (the forward pass as plain calls
-// into the runtime kernels, the loop as a C++ loop whose halting rule breaks it, the C API) and
-// policy.h (the C API's declarations with this model's inputs and outputs).
+// The model-specific sources of a generated runtime, and only those: model.cpp (the model's
+// named dimensions, tensor tables, weights struct and binding, and the forward pass as plain calls
+// into the runtime kernels, the loop as a C++ loop whose halting rule breaks it) and policy.h
+// (this model's constants and the fields of its inputs and outputs). Everything the same for every
+// model (the handle, errors, recipe parsing, the C API) is runtime/policy_api.{h,cpp}.
 #pragma once
 
 #include <cstdint>

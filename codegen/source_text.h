@@ -2,8 +2,12 @@
 #pragma once
 
 #include <cctype>
+#include <charconv>
+#include <cstdint>
 #include <sstream>
+#include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace loopvla::codegen {
 
@@ -37,6 +41,27 @@ inline std::string camel(const std::string& name) {
     upper = false;
   }
   return out;
+}
+
+// Numbers in generated sources (checked in as golden files) print in the shortest form that
+// parses back to the same bits (std::to_chars), independent of the C library's locale, and
+// always as floating-point literals ("1.0", "1e-06").
+template <typename T>
+std::string shortest_literal(T v) {
+  char buf[64];
+  const auto [end, error] = std::to_chars(buf, buf + sizeof buf, v);
+  std::string s(buf, end);
+  if (error != std::errc() || s.find_first_of("ni") != std::string::npos) throw std::invalid_argument("codegen: " + s + " has no C++ literal");
+  if (s.find_first_of(".e") == std::string::npos) s += ".0";
+  return s;
+}
+inline std::string double_literal(double v) { return shortest_literal(v); }
+inline std::string float_literal(float v) { return shortest_literal(v) + "f"; }
+
+inline std::string int_list(const std::vector<int64_t>& values) {
+  std::string s;
+  for (size_t i = 0; i < values.size(); ++i) s += (i ? ", " : "") + std::to_string(values[i]);
+  return s;
 }
 
 }  // namespace loopvla::codegen

@@ -18,6 +18,12 @@ bool materialized(const Node& n) {
   }
 }
 
+}  // namespace
+
+bool is_view(const Node& n) { return n.kind == OpKind::kReshape || n.kind == OpKind::kSliceRows || n.kind == OpKind::kSelectRow; }
+
+namespace {
+
 int64_t buffer_bytes(const Type& t, int64_t seq) {
   int64_t n = static_cast<int64_t>(dtype_size(t.dtype));
   for (int64_t d : t.dims) n *= d == kSeqDim ? seq : d;
@@ -57,7 +63,8 @@ class Planner {
         // Outer values read inside the body must survive every iteration.
         for (ValueId inner : n.region->nodes) {
           for (ValueId op : g_.node(inner).operands) {
-            if (live_.count(op) && live_[op].first < at) extend(op, end);
+            const ValueId held = storage(op);
+            if (live_.count(held) && live_[held].first < at) extend(held, end);
           }
         }
         loop_start_[id] = at;
@@ -73,13 +80,23 @@ class Planner {
         continue;
       }
       for (ValueId op : n.operands) extend(op, g_.node(op).kind == OpKind::kLoop ? loop_end_[op] : at);
+      if (is_view(n)) {
+        storage_[id] = storage(n.operands[0]);
+        continue;
+      }
       if (materialized(n)) define(id, at);
     }
   }
 
+  // The value whose buffer holds `id`: itself, or for a view the value it is a window of.
+  ValueId storage(ValueId id) const {
+    const auto it = storage_.find(id);
+    return it == storage_.end() ? id : it->second;
+  }
   void define(ValueId id, int64_t at) { live_[id] = {at, at}; }
+  // A use of `id` at `at` keeps the buffer that holds it live (a view's base, for a view).
   void extend(ValueId id, int64_t at) {
-    const auto it = live_.find(id);
+    const auto it = live_.find(storage(id));
     if (it != live_.end()) it->second.second = std::max(it->second.second, at);
   }
 
@@ -113,6 +130,7 @@ class Planner {
   int64_t position_ = 0;
   std::map<ValueId, std::pair<int64_t, int64_t>> live_;
   std::map<ValueId, int64_t> loop_start_, loop_end_;
+  std::map<ValueId, ValueId> storage_;  // view -> the value whose buffer it reads
 };
 
 }  // namespace
@@ -136,12 +154,6 @@ void check_memory_plan(const MemoryPlan& plan) {
       if (same_time && same_bytes) throw std::logic_error("memory plan: live buffers '" + a.name + "' and '" + b.name + "' overlap");
     }
   }
-}
-
-void annotate_memory_plan(Graph& graph, const MemoryPlan& plan) {
-  for (const PlannedBuffer& b : plan.buffers) graph.node(b.value).attrs["arena_offset"] = b.offset;
-  graph.attrs()["arena_bytes"] = plan.arena_bytes;
-  graph.attrs()["arena_seq_len"] = plan.seq_len;
 }
 
 std::string describe_memory_plan(const MemoryPlan& plan) {

@@ -62,11 +62,8 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
   if (o.plan_seq_len < 1 || o.plan_seq_len > graph.seq_bound()) {
     throw InputError("--plan-seq-len must be within 1.." + std::to_string(graph.seq_bound()));
   }
-  MemoryPlan plan;
-  pipeline.add({"plan_memory", [&](Graph& g) {
-                  plan = plan_memory(g, o.plan_seq_len);
-                  annotate_memory_plan(g, plan);
-                }});
+  MemoryPlan plan;  // reported, not recorded in the IR: codegen plans at its own bound (passes/memory_plan.h)
+  pipeline.add({"plan_memory", [&](Graph& g) { plan = plan_memory(g, o.plan_seq_len); }});
   pipeline.run(graph, o.pass_options);
   if (o.pass_options.log) *o.pass_options.log << describe_memory_plan(plan) << "\n";
   names.push_back((o.quantize.format == "int4" ? "quantize:int4:g" + std::to_string(o.quantize.group) : "quantize:" + o.quantize.format) +

@@ -152,6 +152,19 @@ inline int64_t gate_up_swiglu_scratch_floats(int64_t f) { return kSwigluRowBlock
 void gate_up_swiglu(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t f, const float* bias, float* scratch,
                     float* y);
 
+// The fast paths, mode implied: what a generated runtime calls (it never runs the reference), so
+// its forward pass does not repeat the mode on every call.
+inline void linear(const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y) {
+  linear(Mode::kFast, x, rows, in, w, out, bias, y);
+}
+inline void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads, int64_t kv_heads,
+                      int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch) {
+  attention(Mode::kFast, q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out, scratch);
+}
+inline void gate_up_swiglu(const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t f, const float* bias, float* scratch, float* y) {
+  gate_up_swiglu(Mode::kFast, x, rows, in, w, f, bias, scratch, y);
+}
+
 // y = (x - mean) / sqrt(var + eps) * gamma + beta, per row of `dim` elements.
 void layer_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, const float* beta, double eps, float* y);
 void relu(const float* x, float* y, int64_t n);

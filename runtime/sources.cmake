@@ -21,6 +21,12 @@ set(LOOPVLA_RUNTIME_POLICY_SOURCES
   mapped_file.cpp
   packed_weights.cpp
 )
+# The C API (policy_api.h), the same for every model but compiled against one model's policy.h:
+# in each generated project's libpolicy.a, and in loopvla's tests against a hand-written model
+# (tests/policy_api/).
+set(LOOPVLA_RUNTIME_MODEL_API_SOURCES
+  policy_api.cpp
+)
 # Host tensors and position ids: the policy program and loopvla itself.
 set(LOOPVLA_RUNTIME_HOST_SOURCES
   dtype.cpp
@@ -49,6 +55,8 @@ set(LOOPVLA_RUNTIME_HEADERS
   kernels/simd.h
   mapped_file.h
   packed_weights.h
+  policy_api.h
+  policy_model.h
   positions.h
   io/atomic_file.h
   io/byte_sink.h
@@ -60,4 +68,4 @@ set(LOOPVLA_RUNTIME_HEADERS
 set(LOOPVLA_RUNTIME_KERNELS ${LOOPVLA_RUNTIME_ISA_KERNELS} ${LOOPVLA_RUNTIME_PORTABLE_KERNELS})
 # Everything a generated project copies, sources.cmake itself included.
 set(LOOPVLA_RUNTIME_ALL_FILES sources.cmake ${LOOPVLA_RUNTIME_KERNELS} ${LOOPVLA_RUNTIME_POLICY_SOURCES}
-  ${LOOPVLA_RUNTIME_HOST_SOURCES} ${LOOPVLA_RUNTIME_IO_SOURCES} ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HEADERS})
+  ${LOOPVLA_RUNTIME_MODEL_API_SOURCES} ${LOOPVLA_RUNTIME_HOST_SOURCES} ${LOOPVLA_RUNTIME_IO_SOURCES} ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HEADERS})

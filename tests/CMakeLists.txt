@@ -25,6 +25,9 @@ loopvla_test(convert_test convert_test.cpp)
 loopvla_test(verify_test verify_test.cpp)
 loopvla_test(optimize_test optimize_test.cpp)
 target_link_libraries(verify_test PRIVATE loopvla_verify)
+# The C API every generated runtime shares, compiled against a hand-written model (policy_api/).
+loopvla_test(policy_api_test policy_api_test.cpp ${LOOPVLA_RUNTIME_MODEL_API_SOURCES})
+target_include_directories(policy_api_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/policy_api)
 
 # Independent float64 reference (Debian's python3 + numpy, installed by scripts/setup.sh).
 find_program(LOOPVLA_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)

@@ -79,7 +79,7 @@ TEST(Codegen, QuantizedLinearsStayQuantizedAndBitIdentical) {
   for (const char* project : {"small-rt", "bundled-int4-rt"}) {
     const auto bytes = test::read_bytes(work(std::string(project) + "/model.cpp"));
     const std::string source(reinterpret_cast<const char*>(bytes.data()), bytes.size());
-    EXPECT_NE(source.find("constexpr int64_t kDecodedFloats = 1;"), std::string::npos) << project << ": quantized weights decoded at open";
+    EXPECT_NE(source.find(".decoded_floats = 0,"), std::string::npos) << project << ": quantized weights decoded at open";
     EXPECT_NE(source.find(".quantized = {"), std::string::npos) << project;
   }
 }

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <map>
 
 #include "interpreter/model_inputs.h"
 #include "pipeline/convert.h"
@@ -161,6 +162,44 @@ TEST(Optimize, BadFlagsAreErrors) {
 
 namespace loopvla {
 namespace {
+
+// Reshapes and row selections are views: no buffer of their own, and the buffer they read stays
+// live until every op that reads through them has run.
+TEST(MemoryPlan, ViewsShareTheirBaseBufferAndKeepItLive) {
+  const Graph g = load_graph(models().fused);
+  const MemoryPlan plan = plan_memory(g, 59);
+  std::map<ValueId, const PlannedBuffer*> buffer;
+  for (const auto& b : plan.buffers) buffer[b.value] = &b;
+  std::vector<ValueId> nodes;
+  std::function<void(const std::vector<ValueId>&)> walk = [&](const std::vector<ValueId>& block) {
+    for (ValueId id : block) {
+      nodes.push_back(id);
+      if (g.node(id).region) walk(g.node(id).region->nodes);
+    }
+  };
+  walk(g.top());
+  const auto base_of = [&](ValueId id) {
+    while (is_view(g.node(id))) id = g.node(id).operands[0];
+    return id;
+  };
+  int views = 0, reads_checked = 0;
+  for (ValueId view : nodes) {
+    if (!is_view(g.node(view))) continue;
+    ++views;
+    EXPECT_FALSE(buffer.count(view)) << g.node(view).name << " has a buffer of its own";
+    const auto base = buffer.find(base_of(view));
+    if (base == buffer.end()) continue;  // a view of a weight or an input
+    for (ValueId user : nodes) {
+      const auto& ops = g.node(user).operands;
+      const auto defined = buffer.find(user);
+      if (std::find(ops.begin(), ops.end(), view) == ops.end() || defined == buffer.end()) continue;
+      EXPECT_GE(base->second->last, defined->second->first) << g.node(user).name << " reads " << g.node(view).name << " after its base is dead";
+      ++reads_checked;
+    }
+  }
+  EXPECT_GT(views, 10);
+  EXPECT_GT(reads_checked, 10);
+}
 
 TEST(MemoryPlan, NoTwoLiveBuffersShareBytesAndTheCheckerCatchesOverlap) {
   const Graph g = load_graph(models().fused);

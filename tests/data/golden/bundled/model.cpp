@@ -6,32 +6,40 @@
 //
 // The forward pass calls the runtime kernels (runtime/kernels.h) on buffers of one arena whose
 // offsets come from the memory plan; the loop below is the IR's loop, its break the halting rule
-// (runtime/halting.h). Outputs are bit-identical to `loopvla run` on the same model file.
-#include <cstdarg>
-#include <cstdio>
+// (runtime/halting.h). The C API around it is runtime/policy_api.cpp. Outputs are bit-identical to
+// `loopvla run` on the same model file.
 #include <cstring>
-#include <exception>
+#include <iterator>
+#include <memory>
 #include <vector>
 
 #include "policy.h"
-#include "runtime/error.h"
-#include "runtime/halting.h"
 #include "runtime/kernels.h"
-#include "runtime/packed_weights.h"
+#include "runtime/policy_model.h"
 
+namespace loopvla::policy {
 namespace {
 
-namespace k = loopvla::kernels;
-constexpr k::Mode kFast = k::Mode::kFast;
+namespace k = kernels;
 
-constexpr int64_t kMaxSeq = 1024;
-constexpr int64_t kIterations = 4;
-constexpr int64_t kArenaBytes = 2106496;
-constexpr int64_t kScratchFloats = 17408;
-constexpr int64_t kDecodedFloats = 1;  // quantized weights read as floats, decoded at open
-constexpr int64_t kPanelScratchFloats = 1;  // quantized linears' dequantized panels
-constexpr uint64_t kLayoutHash = 0x48ad4ca4dc86ac29ull;  // of the packed weights' table below
-constexpr policy_recipe kDefaultRecipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.68000000000000005};
+constexpr int64_t kMaxSeq = 1024;  // S bound
+constexpr int64_t kIterations = 4;  // N: the loop's bound
+constexpr int64_t kVocab = 256;  // token embedding rows
+constexpr int64_t kHidden = 64;  // decoder width
+constexpr int64_t kHeads = 4;  // query heads
+constexpr int64_t kKvHeads = 2;  // key/value heads (grouped-query attention)
+constexpr int64_t kHeadDim = 16;  // one head's size
+constexpr int64_t kQDim = kHeads * kHeadDim;
+constexpr int64_t kKvDim = kKvHeads * kHeadDim;
+constexpr int64_t kQkvDim = kQDim + 2 * kKvDim;  // the fused q|k|v projection
+constexpr int64_t kFfn = 128;  // MLP width
+constexpr int64_t kRopeTableRows = 1024;  // positions of the folded rotary tables
+constexpr int64_t kActionTokens = 8;  // action tokens (placeholders)
+constexpr int64_t kSufficiencyTokens = 3;  // sufficiency tokens (placeholders)
+constexpr int64_t kActionDim = 7;  // degrees of freedom per action step
+constexpr int64_t kActionWidth = 128;  // the action head's MLP width
+constexpr int64_t kSufficiencyHeads = 4;  // the sufficiency head's cross-attention heads
+constexpr int64_t kSufficiencyHeadDim = 16;
 
 constexpr int64_t kPlaceActionPositionsIds[] = {254};
 constexpr int64_t kPlaceSufficiencyPositionsIds[] = {255};
@@ -39,12 +47,27 @@ constexpr int64_t kPlaceTokenTypesActionIds[] = {254};
 constexpr int64_t kPlaceTokenTypesSufficiencyIds[] = {255};
 const k::RopeParams kRope0 = [] {
   k::RopeParams p;
-  p.theta = 1000000.0;
+  p.theta = 1e+06;
   p.head_dim = 16;
   p.mrope_section = {4, 2, 2};
   p.mrope_interleaved = true;
   return p;
 }();
+
+constexpr TensorSpec kInputs[] = {
+    {"input_ids", POLICY_I64, 1, {kSeqLenDim}},
+    {"position_ids", POLICY_I64, 2, {3, kSeqLenDim}},
+};
+constexpr TensorSpec kOutputs[] = {
+    {"hidden_states", POLICY_F32, 2, {kSeqLenDim, 64}},
+    {"actions", POLICY_F32, 3, {kIterationsDim, 8, 7}},
+    {"halting_s", POLICY_F32, 1, {kIterationsDim}},
+    {"halting_p", POLICY_F32, 1, {kIterationsDim}},
+    {"remaining", POLICY_F32, 1, {kIterationsPlusOneDim}},
+    {"selected_iteration", POLICY_I64, 0, {}},
+    {"action", POLICY_F32, 2, {8, 7}},
+    {"iterations_run", POLICY_I64, 0, {}},
+};
 
 // Every constant the forward pass reads; bind_weights points them into the mapped file.
 struct Weights {
@@ -204,453 +227,343 @@ void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, [[m
   w.heads_sufficiency_fc2_weight.packed = floats_at(payload, 907840);
 }
 
-loopvla::HaltingRecipe halting_recipe(const policy_recipe& r) {
-  loopvla::HaltingRecipe out;
-  out.kind = r.kind == POLICY_RECIPE_FIXED ? loopvla::HaltingRecipe::Kind::kFixed
-             : r.kind == POLICY_RECIPE_OPTIMAL ? loopvla::HaltingRecipe::Kind::kOptimal : loopvla::HaltingRecipe::Kind::kAdaptive;
-  out.fixed_iteration = r.fixed_iteration;
-  out.theta = r.theta;
-  return out;
-}
+// An open model: the runtime's buffers (policy_handle) and this model's weights in the mapped file.
+struct Model final : policy_handle {
+  explicit Model(const char* weights_path) : policy_handle(weights_path, kModel) {
+    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);
+  }
+  Weights w;
+};
 
 }  // namespace
 
-struct policy_handle {
-  explicit policy_handle(const char* path)
-      : file(path, kLayoutHash), arena_storage(kArenaBytes + 64), scratch(kScratchFloats), decoded(kDecodedFloats),
-        panel_scratch(kPanelScratchFloats),
-        halting(halting_recipe(kDefaultRecipe), kIterations > 0 ? kIterations : 1) {
-    const auto address = reinterpret_cast<uintptr_t>(arena_storage.data());
-    arena = arena_storage.data() + (64 - address % 64) % 64;
-    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);
-  }
-  loopvla::PackedWeights file;
-  std::vector<std::byte> arena_storage;
-  std::byte* arena = nullptr;
-  std::vector<float> scratch;
-  std::vector<float> decoded;
-  std::vector<float> panel_scratch;
-  Weights w;
-  loopvla::HaltingState halting;
-  char error[512] = "";
+const ModelInfo kModel = {
+    .max_seq_len = kMaxSeq,
+    .iterations = kIterations,
+    .default_recipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.68},
+    .layout_hash = 0x48ad4ca4dc86ac29ull,  // of the packed weights' table bind_weights reads
+    .arena_bytes = 2106496,  // the memory plan at S = kMaxSeq
+    .scratch_floats = 17408,
+    .decoded_floats = 0,  // quantized weights read as floats, decoded at open
+    .panel_scratch_floats = 0,  // quantized linears' dequantized panels
+    .inputs = kInputs,
+    .outputs = kOutputs,
 };
 
-namespace {
+std::unique_ptr<policy_handle> open_model(const char* weights_path) { return std::make_unique<Model>(weights_path); }
 
-int fail(policy_handle* h, const char* format, ...) {
-  va_list args;
-  va_start(args, format);
-  std::vsnprintf(h->error, sizeof h->error, format, args);
-  va_end(args);
-  return 1;
-}
+int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] const HaltingRecipe& recipe, policy_outputs& out) {
+  Model& h = static_cast<Model&>(handle);
+  const Weights& w = h.w;
+  const int64_t S = in.seq_len;
+  std::byte* const arena = h.arena;
+  [[maybe_unused]] float* const scratch = h.scratch.data();
 
-int forward(policy_handle* h, const policy_inputs* in, [[maybe_unused]] const loopvla::HaltingRecipe& recipe, policy_outputs* out) {
-  const int64_t S = in->seq_len;
-  const Weights& w = h->w;
-  std::byte* const arena = h->arena;
-  [[maybe_unused]] float* const scratch = h->scratch.data();
-
-  // embed
-  if (int64_t bad = 0; !k::ids_in_range(in->input_ids, S, 256, &bad)) {
-    return fail(h, "token id %lld at position %lld is outside the vocabulary of 256", static_cast<long long>(in->input_ids[bad]), static_cast<long long>(bad));
+  // Embeddings: each token's row of the table
+  if (int64_t bad = 0; !k::ids_in_range(in.input_ids, S, kVocab, &bad)) {
+    return h.fail("token id %lld at position %lld is outside the vocabulary of 256", static_cast<long long>(in.input_ids[bad]), static_cast<long long>(bad));
   }
   float* const embed = f32(arena, 0);  // f32[S, 64]
-  k::embed(w.model_embed_tokens_weight, 64, in->input_ids, S, embed);
+  k::embed(w.model_embed_tokens_weight, kHidden, in.input_ids, S, embed);
 
-  // place
+  // Placement: learned action and sufficiency tokens replace their placeholders
   int64_t* const place_action_positions = i64(arena, 2106240);  // i64[8]
-  if (const int64_t found = k::token_positions(in->input_ids, S, kPlaceActionPositionsIds, 1, place_action_positions, 8); found != 8) {
-    return fail(h, "input_ids hold %lld tokens with id 254 (place.action_positions) but the model needs exactly 8", static_cast<long long>(found));
+  if (const int64_t found = k::token_positions(in.input_ids, S, kPlaceActionPositionsIds, std::size(kPlaceActionPositionsIds), place_action_positions, kActionTokens); found != kActionTokens) {
+    return h.fail("input_ids hold %lld tokens with id 254 (place.action_positions) but the model needs exactly 8", static_cast<long long>(found));
   }
   int64_t* const place_sufficiency_positions = i64(arena, 2106304);  // i64[3]
-  if (const int64_t found = k::token_positions(in->input_ids, S, kPlaceSufficiencyPositionsIds, 1, place_sufficiency_positions, 3); found != 3) {
-    return fail(h, "input_ids hold %lld tokens with id 255 (place.sufficiency_positions) but the model needs exactly 3", static_cast<long long>(found));
+  if (const int64_t found = k::token_positions(in.input_ids, S, kPlaceSufficiencyPositionsIds, std::size(kPlaceSufficiencyPositionsIds), place_sufficiency_positions, kSufficiencyTokens); found != kSufficiencyTokens) {
+    return h.fail("input_ids hold %lld tokens with id 255 (place.sufficiency_positions) but the model needs exactly 3", static_cast<long long>(found));
   }
   float* const place_action = f32(arena, 262144);  // f32[S, 64]
-  if (!k::scatter_rows(embed, S, 64, w.tokens_action, place_action_positions, 8, place_action)) {
-    return fail(h, "place.action: a row is outside the sequence");
+  if (!k::scatter_rows(embed, S, kHidden, w.tokens_action, place_action_positions, kActionTokens, place_action)) {
+    return h.fail("place.action: a row is outside the sequence");
   }
   float* const place_sufficiency = f32(arena, 524288);  // f32[S, 64]
-  if (!k::scatter_rows(place_action, S, 64, w.tokens_sufficiency, place_sufficiency_positions, 3, place_sufficiency)) {
-    return fail(h, "place.sufficiency: a row is outside the sequence");
+  if (!k::scatter_rows(place_action, S, kHidden, w.tokens_sufficiency, place_sufficiency_positions, kSufficiencyTokens, place_sufficiency)) {
+    return h.fail("place.sufficiency: a row is outside the sequence");
   }
   int64_t* const place_token_types = i64(arena, 2097152);  // i64[S]
-  k::token_types(in->input_ids, S, kPlaceTokenTypesActionIds, 1, kPlaceTokenTypesSufficiencyIds, 1, place_token_types);
+  k::token_types(in.input_ids, S, kPlaceTokenTypesActionIds, std::size(kPlaceTokenTypesActionIds), kPlaceTokenTypesSufficiencyIds, std::size(kPlaceTokenTypesSufficiencyIds), place_token_types);
 
-  // layers.0
+  // Anchor layer 0
   float* const layers_0_attn_norm = f32(arena, 786432);  // f32[S, 64]
-  k::rms_norm(place_sufficiency, S, 64, w.model_layers_0_input_layernorm_weight, 9.9999999999999995e-07, layers_0_attn_norm);
+  k::rms_norm(place_sufficiency, S, kHidden, w.model_layers_0_input_layernorm_weight, 1e-06, layers_0_attn_norm);
   float* const layers_0_attn_qkv = f32(arena, 0);  // f32[S, 128]
-  k::linear(kFast, layers_0_attn_norm, S, 64, w.layers_0_attn_qkv_fused_weight, 128, nullptr, layers_0_attn_qkv);
+  k::linear(layers_0_attn_norm, S, kHidden, w.layers_0_attn_qkv_fused_weight, kQkvDim, nullptr, layers_0_attn_qkv);
   float* const layers_0_attn_q = f32(arena, 786432);  // f32[S, 64]
-  k::slice_cols(layers_0_attn_qkv, S, 128, 0, 64, layers_0_attn_q);
+  k::slice_cols(layers_0_attn_qkv, S, kQkvDim, 0, kQDim, layers_0_attn_q);
   float* const layers_0_attn_k = f32(arena, 1048576);  // f32[S, 32]
-  k::slice_cols(layers_0_attn_qkv, S, 128, 64, 32, layers_0_attn_k);
+  k::slice_cols(layers_0_attn_qkv, S, kQkvDim, kQDim, kKvDim, layers_0_attn_k);
   float* const layers_0_attn_v = f32(arena, 1179648);  // f32[S, 32]
-  k::slice_cols(layers_0_attn_qkv, S, 128, 96, 32, layers_0_attn_v);
-  float* const layers_0_attn_q_heads = f32(arena, 0);  // f32[S, 4, 16]
-  std::memcpy(layers_0_attn_q_heads, layers_0_attn_q, S * 64 * sizeof(float));
-  float* const layers_0_attn_k_heads = f32(arena, 786432);  // f32[S, 2, 16]
-  std::memcpy(layers_0_attn_k_heads, layers_0_attn_k, S * 32 * sizeof(float));
-  float* const layers_0_attn_v_heads = f32(arena, 917504);  // f32[S, 2, 16]
-  std::memcpy(layers_0_attn_v_heads, layers_0_attn_v, S * 32 * sizeof(float));
-  float* const layers_0_attn_q_norm = f32(arena, 262144);  // f32[S, 4, 16]
-  k::rms_norm(layers_0_attn_q_heads, S * 4, 16, w.model_layers_0_self_attn_q_norm_weight, 9.9999999999999995e-07, layers_0_attn_q_norm);
-  float* const layers_0_attn_k_norm = f32(arena, 1048576);  // f32[S, 2, 16]
-  k::rms_norm(layers_0_attn_k_heads, S * 2, 16, w.model_layers_0_self_attn_k_norm_weight, 9.9999999999999995e-07, layers_0_attn_k_norm);
-  float* const layers_0_attn_q_rope = f32(arena, 0);  // f32[S, 4, 16]
-  k::rope(kRope0, layers_0_attn_q_norm, in->position_ids, S, 4, w.constants_rope0_cos, w.constants_rope0_sin, 1024, scratch, layers_0_attn_q_rope);
-  float* const layers_0_attn_k_rope = f32(arena, 786432);  // f32[S, 2, 16]
-  k::rope(kRope0, layers_0_attn_k_norm, in->position_ids, S, 2, w.constants_rope0_cos, w.constants_rope0_sin, 1024, scratch, layers_0_attn_k_rope);
-  float* const layers_0_attn_sdpa = f32(arena, 262144);  // f32[S, 4, 16]
-  k::attention(kFast, layers_0_attn_q_rope, layers_0_attn_k_rope, layers_0_attn_v_heads, S, S, 4, 2, 16, 16, 0.25f,
+  k::slice_cols(layers_0_attn_qkv, S, kQkvDim, kQDim + kKvDim, kKvDim, layers_0_attn_v);
+  const float* const layers_0_attn_q_heads = layers_0_attn_q;  // f32[S, 4, 16]
+  const float* const layers_0_attn_k_heads = layers_0_attn_k;  // f32[S, 2, 16]
+  const float* const layers_0_attn_v_heads = layers_0_attn_v;  // f32[S, 2, 16]
+  float* const layers_0_attn_q_norm = f32(arena, 0);  // f32[S, 4, 16]
+  k::rms_norm(layers_0_attn_q_heads, S * kHeads, kHeadDim, w.model_layers_0_self_attn_q_norm_weight, 1e-06, layers_0_attn_q_norm);
+  float* const layers_0_attn_k_norm = f32(arena, 786432);  // f32[S, 2, 16]
+  k::rms_norm(layers_0_attn_k_heads, S * kKvHeads, kHeadDim, w.model_layers_0_self_attn_k_norm_weight, 1e-06, layers_0_attn_k_norm);
+  float* const layers_0_attn_q_rope = f32(arena, 262144);  // f32[S, 4, 16]
+  k::rope(kRope0, layers_0_attn_q_norm, in.position_ids, S, kHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_0_attn_q_rope);
+  float* const layers_0_attn_k_rope = f32(arena, 917504);  // f32[S, 2, 16]
+  k::rope(kRope0, layers_0_attn_k_norm, in.position_ids, S, kKvHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_0_attn_k_rope);
+  float* const layers_0_attn_sdpa = f32(arena, 0);  // f32[S, 4, 16]
+  k::attention(layers_0_attn_q_rope, layers_0_attn_k_rope, layers_0_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
                {k::MaskKind::kStructured, place_token_types, false}, layers_0_attn_sdpa, scratch);
-  float* const layers_0_attn_merge = f32(arena, 0);  // f32[S, 64]
-  std::memcpy(layers_0_attn_merge, layers_0_attn_sdpa, S * 64 * sizeof(float));
+  const float* const layers_0_attn_merge = layers_0_attn_sdpa;  // f32[S, 64]
   float* const layers_0_attn_o = f32(arena, 262144);  // f32[S, 64]
-  k::linear(kFast, layers_0_attn_merge, S, 64, w.model_layers_0_self_attn_o_proj_weight, 64, nullptr, layers_0_attn_o);
+  k::linear(layers_0_attn_merge, S, kHidden, w.model_layers_0_self_attn_o_proj_weight, kHidden, nullptr, layers_0_attn_o);
   float* const layers_0_attn_residual = f32(arena, 786432);  // f32[S, 64]
   float* const layers_0_mlp_norm = f32(arena, 1048576);  // f32[S, 64]
-  k::add_rms_norm(place_sufficiency, layers_0_attn_o, S, 64, w.model_layers_0_post_attention_layernorm_weight, 9.9999999999999995e-07, layers_0_attn_residual, layers_0_mlp_norm);
+  k::add_rms_norm(place_sufficiency, layers_0_attn_o, S, kHidden, w.model_layers_0_post_attention_layernorm_weight, 1e-06, layers_0_attn_residual, layers_0_mlp_norm);
   float* const layers_0_mlp_gate_up_swiglu = f32(arena, 0);  // f32[S, 128]
-  k::gate_up_swiglu(kFast, layers_0_mlp_norm, S, 64, w.layers_0_mlp_gate_up_fused_weight, 128, nullptr, scratch, layers_0_mlp_gate_up_swiglu);
+  k::gate_up_swiglu(layers_0_mlp_norm, S, kHidden, w.layers_0_mlp_gate_up_fused_weight, kFfn, nullptr, scratch, layers_0_mlp_gate_up_swiglu);
   float* const layers_0_mlp_down = f32(arena, 524288);  // f32[S, 64]
-  k::linear(kFast, layers_0_mlp_gate_up_swiglu, S, 128, w.model_layers_0_mlp_down_proj_weight, 64, nullptr, layers_0_mlp_down);
+  k::linear(layers_0_mlp_gate_up_swiglu, S, kFfn, w.model_layers_0_mlp_down_proj_weight, kHidden, nullptr, layers_0_mlp_down);
   float* const layers_0_out = f32(arena, 0);  // f32[S, 64]
-  k::add(layers_0_attn_residual, layers_0_mlp_down, layers_0_out, S * 64);
+  k::add(layers_0_attn_residual, layers_0_mlp_down, layers_0_out, S * kHidden);
 
-  // loop: the shared block, up to 4 iterations; the halting rule decides when to stop
+  // The loop: the shared block, up to kIterations = 4 times; the halting rule decides when to stop
   float* const loop_out = f32(arena, 1835008);  // f32[S, 64]
   float* const actions = f32(arena, 2105344);  // f32[4, 8, 7]
   float* const halting_s = f32(arena, 2106432);  // f32[4]
   float* const loop_state = f32(arena, 524288);  // f32[S, 64]
-  std::memcpy(loop_state, layers_0_out, S * 64 * sizeof(float));
-  h->halting.reset(recipe);
+  std::memcpy(loop_state, layers_0_out, S * kHidden * sizeof(float));
+  h.halting.reset(recipe);
   int64_t iterations = 0;
-  for (int64_t it = 0; it < 4; ++it) {
+  for (int64_t it = 0; it < kIterations; ++it) {
 
-    // layers.1
+    // Shared layer 1 (the loop block: the same weights every iteration)
     float* const layers_1_attn_norm = f32(arena, 786432);  // f32[S, 64]
-    k::rms_norm(loop_state, S, 64, w.model_layers_1_input_layernorm_weight, 9.9999999999999995e-07, layers_1_attn_norm);
+    k::rms_norm(loop_state, S, kHidden, w.model_layers_1_input_layernorm_weight, 1e-06, layers_1_attn_norm);
     float* const layers_1_attn_qkv = f32(arena, 0);  // f32[S, 128]
-    k::linear(kFast, layers_1_attn_norm, S, 64, w.layers_1_attn_qkv_fused_weight, 128, nullptr, layers_1_attn_qkv);
+    k::linear(layers_1_attn_norm, S, kHidden, w.layers_1_attn_qkv_fused_weight, kQkvDim, nullptr, layers_1_attn_qkv);
     float* const layers_1_attn_q = f32(arena, 786432);  // f32[S, 64]
-    k::slice_cols(layers_1_attn_qkv, S, 128, 0, 64, layers_1_attn_q);
+    k::slice_cols(layers_1_attn_qkv, S, kQkvDim, 0, kQDim, layers_1_attn_q);
     float* const layers_1_attn_k = f32(arena, 1048576);  // f32[S, 32]
-    k::slice_cols(layers_1_attn_qkv, S, 128, 64, 32, layers_1_attn_k);
+    k::slice_cols(layers_1_attn_qkv, S, kQkvDim, kQDim, kKvDim, layers_1_attn_k);
     float* const layers_1_attn_v = f32(arena, 1179648);  // f32[S, 32]
-    k::slice_cols(layers_1_attn_qkv, S, 128, 96, 32, layers_1_attn_v);
-    float* const layers_1_attn_q_heads = f32(arena, 0);  // f32[S, 4, 16]
-    std::memcpy(layers_1_attn_q_heads, layers_1_attn_q, S * 64 * sizeof(float));
-    float* const layers_1_attn_k_heads = f32(arena, 786432);  // f32[S, 2, 16]
-    std::memcpy(layers_1_attn_k_heads, layers_1_attn_k, S * 32 * sizeof(float));
-    float* const layers_1_attn_v_heads = f32(arena, 917504);  // f32[S, 2, 16]
-    std::memcpy(layers_1_attn_v_heads, layers_1_attn_v, S * 32 * sizeof(float));
-    float* const layers_1_attn_q_norm = f32(arena, 262144);  // f32[S, 4, 16]
-    k::rms_norm(layers_1_attn_q_heads, S * 4, 16, w.model_layers_1_self_attn_q_norm_weight, 9.9999999999999995e-07, layers_1_attn_q_norm);
-    float* const layers_1_attn_k_norm = f32(arena, 1048576);  // f32[S, 2, 16]
-    k::rms_norm(layers_1_attn_k_heads, S * 2, 16, w.model_layers_1_self_attn_k_norm_weight, 9.9999999999999995e-07, layers_1_attn_k_norm);
-    float* const layers_1_attn_q_rope = f32(arena, 0);  // f32[S, 4, 16]
-    k::rope(kRope0, layers_1_attn_q_norm, in->position_ids, S, 4, w.constants_rope0_cos, w.constants_rope0_sin, 1024, scratch, layers_1_attn_q_rope);
-    float* const layers_1_attn_k_rope = f32(arena, 786432);  // f32[S, 2, 16]
-    k::rope(kRope0, layers_1_attn_k_norm, in->position_ids, S, 2, w.constants_rope0_cos, w.constants_rope0_sin, 1024, scratch, layers_1_attn_k_rope);
-    float* const layers_1_attn_sdpa = f32(arena, 262144);  // f32[S, 4, 16]
-    k::attention(kFast, layers_1_attn_q_rope, layers_1_attn_k_rope, layers_1_attn_v_heads, S, S, 4, 2, 16, 16, 0.25f,
+    k::slice_cols(layers_1_attn_qkv, S, kQkvDim, kQDim + kKvDim, kKvDim, layers_1_attn_v);
+    const float* const layers_1_attn_q_heads = layers_1_attn_q;  // f32[S, 4, 16]
+    const float* const layers_1_attn_k_heads = layers_1_attn_k;  // f32[S, 2, 16]
+    const float* const layers_1_attn_v_heads = layers_1_attn_v;  // f32[S, 2, 16]
+    float* const layers_1_attn_q_norm = f32(arena, 0);  // f32[S, 4, 16]
+    k::rms_norm(layers_1_attn_q_heads, S * kHeads, kHeadDim, w.model_layers_1_self_attn_q_norm_weight, 1e-06, layers_1_attn_q_norm);
+    float* const layers_1_attn_k_norm = f32(arena, 786432);  // f32[S, 2, 16]
+    k::rms_norm(layers_1_attn_k_heads, S * kKvHeads, kHeadDim, w.model_layers_1_self_attn_k_norm_weight, 1e-06, layers_1_attn_k_norm);
+    float* const layers_1_attn_q_rope = f32(arena, 262144);  // f32[S, 4, 16]
+    k::rope(kRope0, layers_1_attn_q_norm, in.position_ids, S, kHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_1_attn_q_rope);
+    float* const layers_1_attn_k_rope = f32(arena, 917504);  // f32[S, 2, 16]
+    k::rope(kRope0, layers_1_attn_k_norm, in.position_ids, S, kKvHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_1_attn_k_rope);
+    float* const layers_1_attn_sdpa = f32(arena, 0);  // f32[S, 4, 16]
+    k::attention(layers_1_attn_q_rope, layers_1_attn_k_rope, layers_1_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
                  {k::MaskKind::kStructured, place_token_types, false}, layers_1_attn_sdpa, scratch);
-    float* const layers_1_attn_merge = f32(arena, 0);  // f32[S, 64]
-    std::memcpy(layers_1_attn_merge, layers_1_attn_sdpa, S * 64 * sizeof(float));
+    const float* const layers_1_attn_merge = layers_1_attn_sdpa;  // f32[S, 64]
     float* const layers_1_attn_o = f32(arena, 262144);  // f32[S, 64]
-    k::linear(kFast, layers_1_attn_merge, S, 64, w.model_layers_1_self_attn_o_proj_weight, 64, nullptr, layers_1_attn_o);
+    k::linear(layers_1_attn_merge, S, kHidden, w.model_layers_1_self_attn_o_proj_weight, kHidden, nullptr, layers_1_attn_o);
     float* const layers_1_attn_residual = f32(arena, 786432);  // f32[S, 64]
     float* const layers_1_mlp_norm = f32(arena, 1048576);  // f32[S, 64]
-    k::add_rms_norm(loop_state, layers_1_attn_o, S, 64, w.model_layers_1_post_attention_layernorm_weight, 9.9999999999999995e-07, layers_1_attn_residual, layers_1_mlp_norm);
+    k::add_rms_norm(loop_state, layers_1_attn_o, S, kHidden, w.model_layers_1_post_attention_layernorm_weight, 1e-06, layers_1_attn_residual, layers_1_mlp_norm);
     float* const layers_1_mlp_gate_up_swiglu = f32(arena, 0);  // f32[S, 128]
-    k::gate_up_swiglu(kFast, layers_1_mlp_norm, S, 64, w.layers_1_mlp_gate_up_fused_weight, 128, nullptr, scratch, layers_1_mlp_gate_up_swiglu);
+    k::gate_up_swiglu(layers_1_mlp_norm, S, kHidden, w.layers_1_mlp_gate_up_fused_weight, kFfn, nullptr, scratch, layers_1_mlp_gate_up_swiglu);
     float* const layers_1_mlp_down = f32(arena, 1048576);  // f32[S, 64]
-    k::linear(kFast, layers_1_mlp_gate_up_swiglu, S, 128, w.model_layers_1_mlp_down_proj_weight, 64, nullptr, layers_1_mlp_down);
+    k::linear(layers_1_mlp_gate_up_swiglu, S, kFfn, w.model_layers_1_mlp_down_proj_weight, kHidden, nullptr, layers_1_mlp_down);
     float* const layers_1_out = f32(arena, 1310720);  // f32[S, 64]
     float* const layers_2_attn_norm = f32(arena, 1572864);  // f32[S, 64]
-    k::add_rms_norm(layers_1_attn_residual, layers_1_mlp_down, S, 64, w.model_layers_2_input_layernorm_weight, 9.9999999999999995e-07, layers_1_out, layers_2_attn_norm);
+    k::add_rms_norm(layers_1_attn_residual, layers_1_mlp_down, S, kHidden, w.model_layers_2_input_layernorm_weight, 1e-06, layers_1_out, layers_2_attn_norm);
 
-    // layers.2
+    // Shared layer 2 (the loop block: the same weights every iteration)
     float* const layers_2_attn_qkv = f32(arena, 0);  // f32[S, 128]
-    k::linear(kFast, layers_2_attn_norm, S, 64, w.layers_2_attn_qkv_fused_weight, 128, nullptr, layers_2_attn_qkv);
+    k::linear(layers_2_attn_norm, S, kHidden, w.layers_2_attn_qkv_fused_weight, kQkvDim, nullptr, layers_2_attn_qkv);
     float* const layers_2_attn_q = f32(arena, 786432);  // f32[S, 64]
-    k::slice_cols(layers_2_attn_qkv, S, 128, 0, 64, layers_2_attn_q);
+    k::slice_cols(layers_2_attn_qkv, S, kQkvDim, 0, kQDim, layers_2_attn_q);
     float* const layers_2_attn_k = f32(arena, 1048576);  // f32[S, 32]
-    k::slice_cols(layers_2_attn_qkv, S, 128, 64, 32, layers_2_attn_k);
+    k::slice_cols(layers_2_attn_qkv, S, kQkvDim, kQDim, kKvDim, layers_2_attn_k);
     float* const layers_2_attn_v = f32(arena, 1179648);  // f32[S, 32]
-    k::slice_cols(layers_2_attn_qkv, S, 128, 96, 32, layers_2_attn_v);
-    float* const layers_2_attn_q_heads = f32(arena, 0);  // f32[S, 4, 16]
-    std::memcpy(layers_2_attn_q_heads, layers_2_attn_q, S * 64 * sizeof(float));
-    float* const layers_2_attn_k_heads = f32(arena, 786432);  // f32[S, 2, 16]
-    std::memcpy(layers_2_attn_k_heads, layers_2_attn_k, S * 32 * sizeof(float));
-    float* const layers_2_attn_v_heads = f32(arena, 917504);  // f32[S, 2, 16]
-    std::memcpy(layers_2_attn_v_heads, layers_2_attn_v, S * 32 * sizeof(float));
-    float* const layers_2_attn_q_norm = f32(arena, 262144);  // f32[S, 4, 16]
-    k::rms_norm(layers_2_attn_q_heads, S * 4, 16, w.model_layers_2_self_attn_q_norm_weight, 9.9999999999999995e-07, layers_2_attn_q_norm);
-    float* const layers_2_attn_k_norm = f32(arena, 1048576);  // f32[S, 2, 16]
-    k::rms_norm(layers_2_attn_k_heads, S * 2, 16, w.model_layers_2_self_attn_k_norm_weight, 9.9999999999999995e-07, layers_2_attn_k_norm);
-    float* const layers_2_attn_q_rope = f32(arena, 0);  // f32[S, 4, 16]
-    k::rope(kRope0, layers_2_attn_q_norm, in->position_ids, S, 4, w.constants_rope0_cos, w.constants_rope0_sin, 1024, scratch, layers_2_attn_q_rope);
-    float* const layers_2_attn_k_rope = f32(arena, 786432);  // f32[S, 2, 16]
-    k::rope(kRope0, layers_2_attn_k_norm, in->position_ids, S, 2, w.constants_rope0_cos, w.constants_rope0_sin, 1024, scratch, layers_2_attn_k_rope);
-    float* const layers_2_attn_sdpa = f32(arena, 262144);  // f32[S, 4, 16]
-    k::attention(kFast, layers_2_attn_q_rope, layers_2_attn_k_rope, layers_2_attn_v_heads, S, S, 4, 2, 16, 16, 0.25f,
+    k::slice_cols(layers_2_attn_qkv, S, kQkvDim, kQDim + kKvDim, kKvDim, layers_2_attn_v);
+    const float* const layers_2_attn_q_heads = layers_2_attn_q;  // f32[S, 4, 16]
+    const float* const layers_2_attn_k_heads = layers_2_attn_k;  // f32[S, 2, 16]
+    const float* const layers_2_attn_v_heads = layers_2_attn_v;  // f32[S, 2, 16]
+    float* const layers_2_attn_q_norm = f32(arena, 0);  // f32[S, 4, 16]
+    k::rms_norm(layers_2_attn_q_heads, S * kHeads, kHeadDim, w.model_layers_2_self_attn_q_norm_weight, 1e-06, layers_2_attn_q_norm);
+    float* const layers_2_attn_k_norm = f32(arena, 786432);  // f32[S, 2, 16]
+    k::rms_norm(layers_2_attn_k_heads, S * kKvHeads, kHeadDim, w.model_layers_2_self_attn_k_norm_weight, 1e-06, layers_2_attn_k_norm);
+    float* const layers_2_attn_q_rope = f32(arena, 262144);  // f32[S, 4, 16]
+    k::rope(kRope0, layers_2_attn_q_norm, in.position_ids, S, kHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_2_attn_q_rope);
+    float* const layers_2_attn_k_rope = f32(arena, 917504);  // f32[S, 2, 16]
+    k::rope(kRope0, layers_2_attn_k_norm, in.position_ids, S, kKvHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_2_attn_k_rope);
+    float* const layers_2_attn_sdpa = f32(arena, 0);  // f32[S, 4, 16]
+    k::attention(layers_2_attn_q_rope, layers_2_attn_k_rope, layers_2_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
                  {k::MaskKind::kStructured, place_token_types, false}, layers_2_attn_sdpa, scratch);
-    float* const layers_2_attn_merge = f32(arena, 0);  // f32[S, 64]
-    std::memcpy(layers_2_attn_merge, layers_2_attn_sdpa, S * 64 * sizeof(float));
+    const float* const layers_2_attn_merge = layers_2_attn_sdpa;  // f32[S, 64]
     float* const layers_2_attn_o = f32(arena, 262144);  // f32[S, 64]
-    k::linear(kFast, layers_2_attn_merge, S, 64, w.model_layers_2_self_attn_o_proj_weight, 64, nullptr, layers_2_attn_o);
+    k::linear(layers_2_attn_merge, S, kHidden, w.model_layers_2_self_attn_o_proj_weight, kHidden, nullptr, layers_2_attn_o);
     float* const layers_2_attn_residual = f32(arena, 786432);  // f32[S, 64]
     float* const layers_2_mlp_norm = f32(arena, 1048576);  // f32[S, 64]
-    k::add_rms_norm(layers_1_out, layers_2_attn_o, S, 64, w.model_layers_2_post_attention_layernorm_weight, 9.9999999999999995e-07, layers_2_attn_residual, layers_2_mlp_norm);
+    k::add_rms_norm(layers_1_out, layers_2_attn_o, S, kHidden, w.model_layers_2_post_attention_layernorm_weight, 1e-06, layers_2_attn_residual, layers_2_mlp_norm);
     float* const layers_2_mlp_gate_up_swiglu = f32(arena, 0);  // f32[S, 128]
-    k::gate_up_swiglu(kFast, layers_2_mlp_norm, S, 64, w.layers_2_mlp_gate_up_fused_weight, 128, nullptr, scratch, layers_2_mlp_gate_up_swiglu);
+    k::gate_up_swiglu(layers_2_mlp_norm, S, kHidden, w.layers_2_mlp_gate_up_fused_weight, kFfn, nullptr, scratch, layers_2_mlp_gate_up_swiglu);
     float* const layers_2_mlp_down = f32(arena, 1048576);  // f32[S, 64]
-    k::linear(kFast, layers_2_mlp_gate_up_swiglu, S, 128, w.model_layers_2_mlp_down_proj_weight, 64, nullptr, layers_2_mlp_down);
+    k::linear(layers_2_mlp_gate_up_swiglu, S, kFfn, w.model_layers_2_mlp_down_proj_weight, kHidden, nullptr, layers_2_mlp_down);
     float* const layers_2_out = f32(arena, 0);  // f32[S, 64]
     float* const heads_final_norm = f32(arena, 262144);  // f32[S, 64]
-    k::add_rms_norm(layers_2_attn_residual, layers_2_mlp_down, S, 64, w.model_norm_weight, 9.9999999999999995e-07, layers_2_out, heads_final_norm);
+    k::add_rms_norm(layers_2_attn_residual, layers_2_mlp_down, S, kHidden, w.model_norm_weight, 1e-06, layers_2_out, heads_final_norm);
 
-    // heads
-
-    // heads.action_tokens
+    // The heads' inputs: this iteration's action and sufficiency tokens
     float* const heads_action_tokens = f32(arena, 786432);  // f32[8, 64]
-    k::gather_rows(heads_final_norm, 64, place_action_positions, 8, heads_action_tokens);
-
-    // heads.sufficiency_tokens
+    k::gather_rows(heads_final_norm, kHidden, place_action_positions, kActionTokens, heads_action_tokens);
     float* const heads_sufficiency_tokens = f32(arena, 788480);  // f32[3, 64]
-    k::gather_rows(heads_final_norm, 64, place_sufficiency_positions, 3, heads_sufficiency_tokens);
+    k::gather_rows(heads_final_norm, kHidden, place_sufficiency_positions, kSufficiencyTokens, heads_sufficiency_tokens);
 
-    // heads.action
+    // Action head: the action tokens -> this iteration's action chunk
     float* const heads_action_in_norm = f32(arena, 266240);  // f32[8, 64]
-    k::layer_norm(heads_action_tokens, 8, 64, w.heads_action_in_norm_weight, w.heads_action_in_norm_bias, 1.0000000000000001e-05, heads_action_in_norm);
+    k::layer_norm(heads_action_tokens, kActionTokens, kHidden, w.heads_action_in_norm_weight, w.heads_action_in_norm_bias, 1e-05, heads_action_in_norm);
     float* const heads_action_in_proj = f32(arena, 262144);  // f32[8, 128]
-    k::linear(kFast, heads_action_in_norm, 8, 64, w.heads_action_in_proj_weight, 128, w.heads_action_in_proj_bias, heads_action_in_proj);
+    k::linear(heads_action_in_norm, kActionTokens, kHidden, w.heads_action_in_proj_weight, kActionWidth, w.heads_action_in_proj_bias, heads_action_in_proj);
     float* const heads_action_in_relu = f32(arena, 266240);  // f32[8, 128]
-    k::relu(heads_action_in_proj, heads_action_in_relu, 1024);
+    k::relu(heads_action_in_proj, heads_action_in_relu, kActionTokens * kActionWidth);
     float* const heads_action_blocks_0_norm = f32(arena, 262144);  // f32[8, 128]
-    k::layer_norm(heads_action_in_relu, 8, 128, w.heads_action_blocks_0_norm_weight, w.heads_action_blocks_0_norm_bias, 1.0000000000000001e-05, heads_action_blocks_0_norm);
+    k::layer_norm(heads_action_in_relu, kActionTokens, kActionWidth, w.heads_action_blocks_0_norm_weight, w.heads_action_blocks_0_norm_bias, 1e-05, heads_action_blocks_0_norm);
     float* const heads_action_blocks_0_proj = f32(arena, 270336);  // f32[8, 128]
-    k::linear(kFast, heads_action_blocks_0_norm, 8, 128, w.heads_action_blocks_0_proj_weight, 128, w.heads_action_blocks_0_proj_bias, heads_action_blocks_0_proj);
+    k::linear(heads_action_blocks_0_norm, kActionTokens, kActionWidth, w.heads_action_blocks_0_proj_weight, kActionWidth, w.heads_action_blocks_0_proj_bias, heads_action_blocks_0_proj);
     float* const heads_action_blocks_0_relu = f32(arena, 262144);  // f32[8, 128]
-    k::relu(heads_action_blocks_0_proj, heads_action_blocks_0_relu, 1024);
+    k::relu(heads_action_blocks_0_proj, heads_action_blocks_0_relu, kActionTokens * kActionWidth);
     float* const heads_action_blocks_0_residual = f32(arena, 270336);  // f32[8, 128]
-    k::add(heads_action_in_relu, heads_action_blocks_0_relu, heads_action_blocks_0_residual, 1024);
+    k::add(heads_action_in_relu, heads_action_blocks_0_relu, heads_action_blocks_0_residual, kActionTokens * kActionWidth);
     float* const heads_action_blocks_1_norm = f32(arena, 262144);  // f32[8, 128]
-    k::layer_norm(heads_action_blocks_0_residual, 8, 128, w.heads_action_blocks_1_norm_weight, w.heads_action_blocks_1_norm_bias, 1.0000000000000001e-05, heads_action_blocks_1_norm);
+    k::layer_norm(heads_action_blocks_0_residual, kActionTokens, kActionWidth, w.heads_action_blocks_1_norm_weight, w.heads_action_blocks_1_norm_bias, 1e-05, heads_action_blocks_1_norm);
     float* const heads_action_blocks_1_proj = f32(arena, 266240);  // f32[8, 128]
-    k::linear(kFast, heads_action_blocks_1_norm, 8, 128, w.heads_action_blocks_1_proj_weight, 128, w.heads_action_blocks_1_proj_bias, heads_action_blocks_1_proj);
+    k::linear(heads_action_blocks_1_norm, kActionTokens, kActionWidth, w.heads_action_blocks_1_proj_weight, kActionWidth, w.heads_action_blocks_1_proj_bias, heads_action_blocks_1_proj);
     float* const heads_action_blocks_1_relu = f32(arena, 262144);  // f32[8, 128]
-    k::relu(heads_action_blocks_1_proj, heads_action_blocks_1_relu, 1024);
+    k::relu(heads_action_blocks_1_proj, heads_action_blocks_1_relu, kActionTokens * kActionWidth);
     float* const heads_action_blocks_1_residual = f32(arena, 266240);  // f32[8, 128]
-    k::add(heads_action_blocks_0_residual, heads_action_blocks_1_relu, heads_action_blocks_1_residual, 1024);
+    k::add(heads_action_blocks_0_residual, heads_action_blocks_1_relu, heads_action_blocks_1_residual, kActionTokens * kActionWidth);
     float* const heads_action_out_norm = f32(arena, 262144);  // f32[8, 128]
-    k::layer_norm(heads_action_blocks_1_residual, 8, 128, w.heads_action_out_norm_weight, w.heads_action_out_norm_bias, 1.0000000000000001e-05, heads_action_out_norm);
-    float* const heads_action_out_proj = f32(arena, 269824);  // f32[8, 7]
-    k::linear(kFast, heads_action_out_norm, 8, 128, w.heads_action_out_proj_weight, 7, w.heads_action_out_proj_bias, heads_action_out_proj);
+    k::layer_norm(heads_action_blocks_1_residual, kActionTokens, kActionWidth, w.heads_action_out_norm_weight, w.heads_action_out_norm_bias, 1e-05, heads_action_out_norm);
+    float* const heads_action_out_proj = f32(arena, 268544);  // f32[8, 7]
+    k::linear(heads_action_out_norm, kActionTokens, kActionWidth, w.heads_action_out_proj_weight, kActionDim, w.heads_action_out_proj_bias, heads_action_out_proj);
 
-    // heads.sufficiency
-    float* const heads_sufficiency_loop_pe = f32(arena, 262144);  // f32[64]
-    std::memcpy(heads_sufficiency_loop_pe, w.constants_heads_sufficiency_loop_pe + it * 64, 64 * sizeof(float));
-    float* const heads_sufficiency_with_pe = f32(arena, 268288);  // f32[3, 64]
-    k::add_repeated(heads_sufficiency_tokens, 192, heads_sufficiency_loop_pe, 64, heads_sufficiency_with_pe);
+    // Sufficiency head: -> this iteration's halting score s(n)
+    const float* const heads_sufficiency_loop_pe = w.constants_heads_sufficiency_loop_pe + it * kHidden;  // f32[64]
+    float* const heads_sufficiency_with_pe = f32(arena, 266240);  // f32[3, 64]
+    k::add_repeated(heads_sufficiency_tokens, kSufficiencyTokens * kHidden, heads_sufficiency_loop_pe, kHidden, heads_sufficiency_with_pe);
     float* const heads_sufficiency_layers_0_norm = f32(arena, 262144);  // f32[3, 64]
-    k::layer_norm(heads_sufficiency_with_pe, 3, 64, w.heads_sufficiency_layers_0_norm_weight, w.heads_sufficiency_layers_0_norm_bias, 1.0000000000000001e-05, heads_sufficiency_layers_0_norm);
-    float* const heads_sufficiency_layers_0_q_proj = f32(arena, 262912);  // f32[3, 64]
-    k::linear(kFast, heads_sufficiency_layers_0_norm, 3, 64, w.heads_sufficiency_layers_0_q_proj_weight, 64, w.heads_sufficiency_layers_0_q_proj_bias, heads_sufficiency_layers_0_q_proj);
-    float* const heads_sufficiency_layers_0_q_heads = f32(arena, 269056);  // f32[3, 4, 16]
-    std::memcpy(heads_sufficiency_layers_0_q_heads, heads_sufficiency_layers_0_q_proj, 192 * sizeof(float));
+    k::layer_norm(heads_sufficiency_with_pe, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_norm_weight, w.heads_sufficiency_layers_0_norm_bias, 1e-05, heads_sufficiency_layers_0_norm);
+    float* const heads_sufficiency_layers_0_q_proj = f32(arena, 267008);  // f32[3, 64]
+    k::linear(heads_sufficiency_layers_0_norm, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_q_proj_weight, kHidden, w.heads_sufficiency_layers_0_q_proj_bias, heads_sufficiency_layers_0_q_proj);
+    const float* const heads_sufficiency_layers_0_q_heads = heads_sufficiency_layers_0_q_proj;  // f32[3, 4, 16]
     float* const heads_sufficiency_layers_0_k_proj = f32(arena, 262144);  // f32[8, 64]
-    k::linear(kFast, heads_action_tokens, 8, 64, w.heads_sufficiency_layers_0_k_proj_weight, 64, w.heads_sufficiency_layers_0_k_proj_bias, heads_sufficiency_layers_0_k_proj);
-    float* const heads_sufficiency_layers_0_k_heads = f32(arena, 264192);  // f32[8, 4, 16]
-    std::memcpy(heads_sufficiency_layers_0_k_heads, heads_sufficiency_layers_0_k_proj, 512 * sizeof(float));
-    float* const heads_sufficiency_layers_0_v_proj = f32(arena, 262144);  // f32[8, 64]
-    k::linear(kFast, heads_action_tokens, 8, 64, w.heads_sufficiency_layers_0_v_proj_weight, 64, w.heads_sufficiency_layers_0_v_proj_bias, heads_sufficiency_layers_0_v_proj);
-    float* const heads_sufficiency_layers_0_v_heads = f32(arena, 266240);  // f32[8, 4, 16]
-    std::memcpy(heads_sufficiency_layers_0_v_heads, heads_sufficiency_layers_0_v_proj, 512 * sizeof(float));
-    float* const heads_sufficiency_layers_0_cross_attn = f32(arena, 262144);  // f32[3, 4, 16]
-    k::attention(kFast, heads_sufficiency_layers_0_q_heads, heads_sufficiency_layers_0_k_heads, heads_sufficiency_layers_0_v_heads, 3, 8, 4, 4, 16, 16, 0.25f,
+    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_0_k_proj_weight, kHidden, w.heads_sufficiency_layers_0_k_proj_bias, heads_sufficiency_layers_0_k_proj);
+    const float* const heads_sufficiency_layers_0_k_heads = heads_sufficiency_layers_0_k_proj;  // f32[8, 4, 16]
+    float* const heads_sufficiency_layers_0_v_proj = f32(arena, 264192);  // f32[8, 64]
+    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_0_v_proj_weight, kHidden, w.heads_sufficiency_layers_0_v_proj_bias, heads_sufficiency_layers_0_v_proj);
+    const float* const heads_sufficiency_layers_0_v_heads = heads_sufficiency_layers_0_v_proj;  // f32[8, 4, 16]
+    float* const heads_sufficiency_layers_0_cross_attn = f32(arena, 267776);  // f32[3, 4, 16]
+    k::attention(heads_sufficiency_layers_0_q_heads, heads_sufficiency_layers_0_k_heads, heads_sufficiency_layers_0_v_heads, kSufficiencyTokens, kActionTokens, kSufficiencyHeads, kSufficiencyHeads, kSufficiencyHeadDim, kSufficiencyHeadDim, 0.25f,
                  {k::MaskKind::kNone, nullptr, false}, heads_sufficiency_layers_0_cross_attn, scratch);
-    float* const heads_sufficiency_layers_0_merge = f32(arena, 262912);  // f32[3, 64]
-    std::memcpy(heads_sufficiency_layers_0_merge, heads_sufficiency_layers_0_cross_attn, 192 * sizeof(float));
+    const float* const heads_sufficiency_layers_0_merge = heads_sufficiency_layers_0_cross_attn;  // f32[3, 64]
     float* const heads_sufficiency_layers_0_o_proj = f32(arena, 262144);  // f32[3, 64]
-    k::linear(kFast, heads_sufficiency_layers_0_merge, 3, 64, w.heads_sufficiency_layers_0_o_proj_weight, 64, w.heads_sufficiency_layers_0_o_proj_bias, heads_sufficiency_layers_0_o_proj);
-    float* const heads_sufficiency_layers_0_residual = f32(arena, 269056);  // f32[3, 64]
-    k::add(heads_sufficiency_with_pe, heads_sufficiency_layers_0_o_proj, heads_sufficiency_layers_0_residual, 192);
+    k::linear(heads_sufficiency_layers_0_merge, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_o_proj_weight, kHidden, w.heads_sufficiency_layers_0_o_proj_bias, heads_sufficiency_layers_0_o_proj);
+    float* const heads_sufficiency_layers_0_residual = f32(arena, 267008);  // f32[3, 64]
+    k::add(heads_sufficiency_with_pe, heads_sufficiency_layers_0_o_proj, heads_sufficiency_layers_0_residual, kSufficiencyTokens * kHidden);
     float* const heads_sufficiency_layers_1_norm = f32(arena, 262144);  // f32[3, 64]
-    k::layer_norm(heads_sufficiency_layers_0_residual, 3, 64, w.heads_sufficiency_layers_1_norm_weight, w.heads_sufficiency_layers_1_norm_bias, 1.0000000000000001e-05, heads_sufficiency_layers_1_norm);
-    float* const heads_sufficiency_layers_1_q_proj = f32(arena, 262912);  // f32[3, 64]
-    k::linear(kFast, heads_sufficiency_layers_1_norm, 3, 64, w.heads_sufficiency_layers_1_q_proj_weight, 64, w.heads_sufficiency_layers_1_q_proj_bias, heads_sufficiency_layers_1_q_proj);
-    float* const heads_sufficiency_layers_1_q_heads = f32(arena, 268288);  // f32[3, 4, 16]
-    std::memcpy(heads_sufficiency_layers_1_q_heads, heads_sufficiency_layers_1_q_proj, 192 * sizeof(float));
+    k::layer_norm(heads_sufficiency_layers_0_residual, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_norm_weight, w.heads_sufficiency_layers_1_norm_bias, 1e-05, heads_sufficiency_layers_1_norm);
+    float* const heads_sufficiency_layers_1_q_proj = f32(arena, 266240);  // f32[3, 64]
+    k::linear(heads_sufficiency_layers_1_norm, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_q_proj_weight, kHidden, w.heads_sufficiency_layers_1_q_proj_bias, heads_sufficiency_layers_1_q_proj);
+    const float* const heads_sufficiency_layers_1_q_heads = heads_sufficiency_layers_1_q_proj;  // f32[3, 4, 16]
     float* const heads_sufficiency_layers_1_k_proj = f32(arena, 262144);  // f32[8, 64]
-    k::linear(kFast, heads_action_tokens, 8, 64, w.heads_sufficiency_layers_1_k_proj_weight, 64, w.heads_sufficiency_layers_1_k_proj_bias, heads_sufficiency_layers_1_k_proj);
-    float* const heads_sufficiency_layers_1_k_heads = f32(arena, 264192);  // f32[8, 4, 16]
-    std::memcpy(heads_sufficiency_layers_1_k_heads, heads_sufficiency_layers_1_k_proj, 512 * sizeof(float));
-    float* const heads_sufficiency_layers_1_v_proj = f32(arena, 262144);  // f32[8, 64]
-    k::linear(kFast, heads_action_tokens, 8, 64, w.heads_sufficiency_layers_1_v_proj_weight, 64, w.heads_sufficiency_layers_1_v_proj_bias, heads_sufficiency_layers_1_v_proj);
-    float* const heads_sufficiency_layers_1_v_heads = f32(arena, 266240);  // f32[8, 4, 16]
-    std::memcpy(heads_sufficiency_layers_1_v_heads, heads_sufficiency_layers_1_v_proj, 512 * sizeof(float));
-    float* const heads_sufficiency_layers_1_cross_attn = f32(arena, 262144);  // f32[3, 4, 16]
-    k::attention(kFast, heads_sufficiency_layers_1_q_heads, heads_sufficiency_layers_1_k_heads, heads_sufficiency_layers_1_v_heads, 3, 8, 4, 4, 16, 16, 0.25f,
+    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_1_k_proj_weight, kHidden, w.heads_sufficiency_layers_1_k_proj_bias, heads_sufficiency_layers_1_k_proj);
+    const float* const heads_sufficiency_layers_1_k_heads = heads_sufficiency_layers_1_k_proj;  // f32[8, 4, 16]
+    float* const heads_sufficiency_layers_1_v_proj = f32(arena, 264192);  // f32[8, 64]
+    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_1_v_proj_weight, kHidden, w.heads_sufficiency_layers_1_v_proj_bias, heads_sufficiency_layers_1_v_proj);
+    const float* const heads_sufficiency_layers_1_v_heads = heads_sufficiency_layers_1_v_proj;  // f32[8, 4, 16]
+    float* const heads_sufficiency_layers_1_cross_attn = f32(arena, 267776);  // f32[3, 4, 16]
+    k::attention(heads_sufficiency_layers_1_q_heads, heads_sufficiency_layers_1_k_heads, heads_sufficiency_layers_1_v_heads, kSufficiencyTokens, kActionTokens, kSufficiencyHeads, kSufficiencyHeads, kSufficiencyHeadDim, kSufficiencyHeadDim, 0.25f,
                  {k::MaskKind::kNone, nullptr, false}, heads_sufficiency_layers_1_cross_attn, scratch);
-    float* const heads_sufficiency_layers_1_merge = f32(arena, 262912);  // f32[3, 64]
-    std::memcpy(heads_sufficiency_layers_1_merge, heads_sufficiency_layers_1_cross_attn, 192 * sizeof(float));
+    const float* const heads_sufficiency_layers_1_merge = heads_sufficiency_layers_1_cross_attn;  // f32[3, 64]
     float* const heads_sufficiency_layers_1_o_proj = f32(arena, 262144);  // f32[3, 64]
-    k::linear(kFast, heads_sufficiency_layers_1_merge, 3, 64, w.heads_sufficiency_layers_1_o_proj_weight, 64, w.heads_sufficiency_layers_1_o_proj_bias, heads_sufficiency_layers_1_o_proj);
+    k::linear(heads_sufficiency_layers_1_merge, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_o_proj_weight, kHidden, w.heads_sufficiency_layers_1_o_proj_bias, heads_sufficiency_layers_1_o_proj);
     float* const heads_sufficiency_layers_1_residual = f32(arena, 262912);  // f32[3, 64]
-    k::add(heads_sufficiency_layers_0_residual, heads_sufficiency_layers_1_o_proj, heads_sufficiency_layers_1_residual, 192);
+    k::add(heads_sufficiency_layers_0_residual, heads_sufficiency_layers_1_o_proj, heads_sufficiency_layers_1_residual, kSufficiencyTokens * kHidden);
     float* const heads_sufficiency_pool = f32(arena, 262144);  // f32[64]
-    k::mean_rows(heads_sufficiency_layers_1_residual, 3, 64, heads_sufficiency_pool);
+    k::mean_rows(heads_sufficiency_layers_1_residual, kSufficiencyTokens, kHidden, heads_sufficiency_pool);
     float* const heads_sufficiency_out_norm = f32(arena, 262400);  // f32[64]
-    k::layer_norm(heads_sufficiency_pool, 1, 64, w.heads_sufficiency_out_norm_weight, w.heads_sufficiency_out_norm_bias, 1.0000000000000001e-05, heads_sufficiency_out_norm);
+    k::layer_norm(heads_sufficiency_pool, 1, kHidden, w.heads_sufficiency_out_norm_weight, w.heads_sufficiency_out_norm_bias, 1e-05, heads_sufficiency_out_norm);
     float* const heads_sufficiency_fc1 = f32(arena, 262144);  // f32[16]
-    k::linear(kFast, heads_sufficiency_out_norm, 1, 64, w.heads_sufficiency_fc1_weight, 16, w.heads_sufficiency_fc1_bias, heads_sufficiency_fc1);
+    k::linear(heads_sufficiency_out_norm, 1, kHidden, w.heads_sufficiency_fc1_weight, 16, w.heads_sufficiency_fc1_bias, heads_sufficiency_fc1);
     float* const heads_sufficiency_relu = f32(arena, 262208);  // f32[16]
     k::relu(heads_sufficiency_fc1, heads_sufficiency_relu, 16);
     float* const heads_sufficiency_fc2 = f32(arena, 262144);  // f32[1]
-    k::linear(kFast, heads_sufficiency_relu, 1, 16, w.heads_sufficiency_fc2_weight, 1, w.heads_sufficiency_fc2_bias, heads_sufficiency_fc2);
-    float* const heads_sufficiency_logit = f32(arena, 262208);  // f32[]
-    std::memcpy(heads_sufficiency_logit, heads_sufficiency_fc2, 1 * sizeof(float));
-    float* const heads_sufficiency_score = f32(arena, 262144);  // f32[]
+    k::linear(heads_sufficiency_relu, 1, 16, w.heads_sufficiency_fc2_weight, 1, w.heads_sufficiency_fc2_bias, heads_sufficiency_fc2);
+    const float* const heads_sufficiency_logit = heads_sufficiency_fc2;  // f32[]
+    float* const heads_sufficiency_score = f32(arena, 262208);  // f32[]
     k::sigmoid(heads_sufficiency_logit, heads_sufficiency_score, 1);
 
-    // this iteration's outputs, then the carried state for the next
-    std::memcpy(actions + it * 56, heads_action_out_proj, 56 * sizeof(float));
-    std::memcpy(halting_s + it * 1, heads_sufficiency_score, 1 * sizeof(float));
-    std::memcpy(loop_state, layers_2_out, S * 64 * sizeof(float));
+    // This iteration's outputs, then the carried state for the next
+    std::memcpy(actions + it * kActionTokens * kActionDim, heads_action_out_proj, kActionTokens * kActionDim * sizeof(float));
+    std::memcpy(halting_s + it, heads_sufficiency_score, sizeof(float));
+    std::memcpy(loop_state, layers_2_out, S * kHidden * sizeof(float));
     iterations = it + 1;
-    h->halting.push(heads_sufficiency_score[0]);
-    if (h->halting.should_stop()) break;
+    h.halting.push(heads_sufficiency_score[0]);
+    if (h.halting.should_stop()) break;
   }
-  std::memcpy(loop_out, loop_state, S * 64 * sizeof(float));
+  std::memcpy(loop_out, loop_state, S * kHidden * sizeof(float));
 
-  // loop
-
-  // final_norm
+  // Final norm: the hidden states after the loop
   float* const final_norm = f32(arena, 0);  // f32[S, 64]
-  k::rms_norm(loop_out, S, 64, w.model_norm_weight, 9.9999999999999995e-07, final_norm);
+  k::rms_norm(loop_out, S, kHidden, w.model_norm_weight, 1e-06, final_norm);
 
-  // actions
+  // Halting: p(n), the remaining mass, the selected iteration and its action
+  float* const halting_p = f32(arena, 262144);  // f32[4]
+  for (size_t i = 0; i < h.halting.p().size(); ++i) halting_p[i] = static_cast<float>(h.halting.p()[i]);
+  float* const halting_remaining = f32(arena, 262208);  // f32[5]
+  for (size_t i = 0; i < h.halting.remaining().size(); ++i) halting_remaining[i] = static_cast<float>(h.halting.remaining()[i]);
+  const int64_t halting_selected_iteration = h.halting.selected();
+  const int64_t halting_iterations_run = h.halting.iterations();
+  const float* const action = actions + (halting_selected_iteration - 1) * kActionTokens * kActionDim;  // f32[8, 7]
 
-  // halting_s
-
-  // halting
-  float* const halting_p = f32(arena, 262400);  // f32[4]
-  for (size_t i = 0; i < h->halting.p().size(); ++i) halting_p[i] = static_cast<float>(h->halting.p()[i]);
-  float* const halting_remaining = f32(arena, 262464);  // f32[5]
-  for (size_t i = 0; i < h->halting.remaining().size(); ++i) halting_remaining[i] = static_cast<float>(h->halting.remaining()[i]);
-  const int64_t halting_selected_iteration = h->halting.selected();
-  const int64_t halting_iterations_run = h->halting.iterations();
-
-  // action
-  float* const action = f32(arena, 262144);  // f32[8, 7]
-  std::memcpy(action, actions + (halting_selected_iteration - 1) * 56, 56 * sizeof(float));
-
-  out->shape_seq_len = S;
-  out->shape_iterations = iterations;
-  out->hidden_states = final_norm;
-  out->actions = actions;
-  out->halting_s = halting_s;
-  out->halting_p = halting_p;
-  out->remaining = halting_remaining;
-  out->selected_iteration = halting_selected_iteration;
-  out->action = action;
-  out->iterations_run = halting_iterations_run;
+  out.shape_seq_len = S;
+  out.shape_iterations = iterations;
+  out.hidden_states = final_norm;
+  out.actions = actions;
+  out.halting_s = halting_s;
+  out.halting_p = halting_p;
+  out.remaining = halting_remaining;
+  out.selected_iteration = halting_selected_iteration;
+  out.action = action;
+  out.iterations_run = halting_iterations_run;
   return 0;
 }
 
-}  // namespace
-
-extern "C" {
-
-policy_handle* policy_open(const char* weights_path, char* error, size_t error_size) {
-  try {
-    return new policy_handle(weights_path);
-  } catch (const std::exception& e) {
-    if (error != nullptr && error_size > 0) std::snprintf(error, error_size, "%s", e.what());
-    return nullptr;
-  }
-}
-
-int policy_step(policy_handle* h, const policy_inputs* in, const policy_recipe* recipe, policy_outputs* out) {
-  if (h == nullptr) return 1;
-  if (in == nullptr || out == nullptr) return fail(h, "policy_step: inputs and outputs must not be null");
-  if (in->seq_len < 1 || in->seq_len > kMaxSeq) {
-    return fail(h, "sequence length %lld is outside 1..%lld (the bound the code was generated for)", static_cast<long long>(in->seq_len),
-                static_cast<long long>(kMaxSeq));
-  }
-  if (in->input_ids == nullptr) return fail(h, "input 'input_ids' is not set");
-  if (in->position_ids == nullptr) return fail(h, "input 'position_ids' is not set");
-  const policy_recipe r = recipe != nullptr ? *recipe : kDefaultRecipe;
-  if (r.kind != POLICY_RECIPE_FIXED && r.kind != POLICY_RECIPE_OPTIMAL && r.kind != POLICY_RECIPE_ADAPTIVE) return fail(h, "recipe: unknown kind");
-  if (r.kind == POLICY_RECIPE_FIXED && (r.fixed_iteration < 1 || r.fixed_iteration > kIterations)) {
-    return fail(h, "recipe fixed:%lld: k must be within 1..%lld", static_cast<long long>(r.fixed_iteration), static_cast<long long>(kIterations));
-  }
-  if (r.kind == POLICY_RECIPE_ADAPTIVE && !(r.theta > 0.0 && r.theta <= 1.0)) return fail(h, "recipe adaptive: theta must be in (0, 1]");
-  try {
-    return forward(h, in, halting_recipe(r), out);
-  } catch (const std::exception& e) {
-    return fail(h, "%s", e.what());
-  }
-}
-
-const char* policy_last_error(const policy_handle* h) { return h != nullptr ? h->error : "no handle"; }
-
-void policy_close(policy_handle* h) { delete h; }
-
-int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size) {
-  try {
-    const auto r = loopvla::HaltingRecipe::parse(text != nullptr ? text : "", kIterations);
-    recipe->kind = r.kind == loopvla::HaltingRecipe::Kind::kFixed     ? POLICY_RECIPE_FIXED
-                   : r.kind == loopvla::HaltingRecipe::Kind::kOptimal ? POLICY_RECIPE_OPTIMAL
-                                                                     : POLICY_RECIPE_ADAPTIVE;
-    recipe->fixed_iteration = r.fixed_iteration;
-    recipe->theta = r.theta;
-    return 0;
-  } catch (const std::exception& e) {
-    if (error != nullptr && error_size > 0) std::snprintf(error, error_size, "%s", e.what());
-    return 1;
-  }
-}
-
-policy_recipe policy_default_recipe(void) { return kDefaultRecipe; }
-
-int policy_input_count(void) { return 2; }
-
-policy_tensor policy_input_spec(int index) {
+const void* input_data(const policy_inputs& in, int index) {
   switch (index) {
-    case 0: return {"input_ids", POLICY_I64, 1, {-1}, nullptr};
-    case 1: return {"position_ids", POLICY_I64, 2, {3, -1}, nullptr};
-    default: return {nullptr, POLICY_F32, 0, {}, nullptr};
+    case 0: return in.input_ids;
+    case 1: return in.position_ids;
+    default: return nullptr;
   }
 }
 
-int policy_set_input(policy_inputs* in, int index, const void* data) {
+void set_input(policy_inputs& in, int index, const void* data) {
   switch (index) {
-    case 0: in->input_ids = static_cast<const int64_t*>(data); return 0;
-    case 1: in->position_ids = static_cast<const int64_t*>(data); return 0;
-    default: return 1;
+    case 0: in.input_ids = static_cast<const int64_t*>(data); return;
+    case 1: in.position_ids = static_cast<const int64_t*>(data); return;
+    default: return;
   }
 }
 
-int policy_output_count(void) { return 8; }
-
-policy_tensor policy_output(const policy_outputs* o, int index) {
+const void* output_data(const policy_outputs& out, int index) {
   switch (index) {
-    case 0: return {"hidden_states", POLICY_F32, 2, {o->shape_seq_len, 64}, o->hidden_states};
-    case 1: return {"actions", POLICY_F32, 3, {o->shape_iterations, 8, 7}, o->actions};
-    case 2: return {"halting_s", POLICY_F32, 1, {o->shape_iterations}, o->halting_s};
-    case 3: return {"halting_p", POLICY_F32, 1, {o->shape_iterations}, o->halting_p};
-    case 4: return {"remaining", POLICY_F32, 1, {o->shape_iterations + 1}, o->remaining};
-    case 5: return {"selected_iteration", POLICY_I64, 0, {}, &o->selected_iteration};
-    case 6: return {"action", POLICY_F32, 2, {8, 7}, o->action};
-    case 7: return {"iterations_run", POLICY_I64, 0, {}, &o->iterations_run};
-    default: return {nullptr, POLICY_F32, 0, {}, nullptr};
+    case 0: return out.hidden_states;
+    case 1: return out.actions;
+    case 2: return out.halting_s;
+    case 3: return out.halting_p;
+    case 4: return out.remaining;
+    case 5: return &out.selected_iteration;
+    case 6: return out.action;
+    case 7: return &out.iterations_run;
+    default: return nullptr;
   }
 }
 
-}  // extern "C"
+}  // namespace loopvla::policy

@@ -4,18 +4,14 @@
  * adaptive:0.68. Sequence length S: 1..1024; arena 2106496 bytes (memory plan at S = 1024); packed
  * weights 909888 bytes.
  *
- * The C API of this model's runtime: policy_open maps and checks the packed weights once;
- * policy_step runs one control step without heap allocation or I/O; policy_close frees.
+ * This model's half of the C API: its sizes and the fields of its inputs and outputs. The
+ * functions (policy_open, policy_step, policy_close, ...) are declared in runtime/policy_api.h,
+ * the same for every model.
  */
 #ifndef LOOPVLA_POLICY_H
 #define LOOPVLA_POLICY_H
 
-#include <stddef.h>
-#include <stdint.h>
-
-#ifdef __cplusplus
-extern "C" {
-#endif
+#include "runtime/policy_api.h"
 
 #define POLICY_MAX_SEQ_LEN 1024  /* S bound */
 #define POLICY_MAX_ITERATIONS 4  /* N: the loop's bound (0: no loop) */
@@ -28,17 +24,15 @@ extern "C" {
 #define POLICY_CHUNK 8  /* action chunk: steps */
 #define POLICY_ACTION_DIM 7  /* action chunk: degrees of freedom */
 
-typedef struct policy_handle policy_handle;
-
 /* One control step's inputs; S = seq_len. */
-typedef struct policy_inputs {
+struct policy_inputs {
   int64_t seq_len;
   const int64_t* input_ids;  /* i64[S] */
   const int64_t* position_ids;  /* i64[3, S] */
-} policy_inputs;
+};
 
 /* A step's outputs: pointers into the handle, valid until the next step or policy_close. */
-typedef struct policy_outputs {
+struct policy_outputs {
   int64_t shape_seq_len;     /* S of the step */
   int64_t shape_iterations;  /* iterations the loop ran */
   const float* hidden_states;  /* hidden_states: F32[seq_len, 64] */
@@ -49,45 +43,6 @@ typedef struct policy_outputs {
   int64_t selected_iteration;  /* selected_iteration: i64[] */
   const float* action;  /* action: F32[8, 7] */
   int64_t iterations_run;  /* iterations_run: i64[] */
-} policy_outputs;
-
-typedef enum policy_recipe_kind { POLICY_RECIPE_FIXED = 0, POLICY_RECIPE_OPTIMAL = 1, POLICY_RECIPE_ADAPTIVE = 2 } policy_recipe_kind;
-typedef struct policy_recipe {
-  policy_recipe_kind kind;
-  int64_t fixed_iteration;  /* fixed:k, 1..N */
-  double theta;             /* adaptive:theta, (0, 1] */
-} policy_recipe;
-
-/* Maps the packed weights file and checks its header, layout and checksum. NULL on failure, the
- * reason in error (error_size > 0). */
-policy_handle* policy_open(const char* weights_path, char* error, size_t error_size);
-/* One control step: 0 on success, else non-zero and policy_last_error says why. recipe NULL: the
- * model's default. Worst case: N iterations; no heap allocation, no I/O. */
-int policy_step(policy_handle* handle, const policy_inputs* inputs, const policy_recipe* recipe, policy_outputs* outputs);
-const char* policy_last_error(const policy_handle* handle);
-void policy_close(policy_handle* handle);
-
-/* "fixed:K", "optimal", "adaptive" or "adaptive:THETA"; 0 on success. */
-int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size);
-policy_recipe policy_default_recipe(void);
-
-/* Inputs and outputs by index, for generic tools (the policy program). */
-typedef enum policy_dtype { POLICY_F32 = 0, POLICY_I64 = 1 } policy_dtype;
-typedef struct policy_tensor {
-  const char* name;
-  policy_dtype dtype;
-  int rank;
-  int64_t shape[8]; /* input specs: -1 is S */
-  const void* data;
-} policy_tensor;
-int policy_input_count(void);
-policy_tensor policy_input_spec(int index);
-int policy_set_input(policy_inputs* inputs, int index, const void* data);
-int policy_output_count(void);
-policy_tensor policy_output(const policy_outputs* outputs, int index);
-
-#ifdef __cplusplus
-}
-#endif
+};
 
 #endif

@@ -1,0 +1,176 @@
+// The C API of a generated runtime (runtime/policy_api.h), the same for every model: it is
+// compiled against the model's policy.h (for the step-shape fields of policy_inputs and
+// policy_outputs) and calls the model's half (runtime/policy_model.h) only with checked
+// arguments. loopvla's tests compile it against a hand-written model (tests/policy_api/).
+#include <cstdarg>
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include "policy.h"
+#include "runtime/error.h"
+#include "runtime/policy_model.h"
+
+namespace loopvla::policy {
+
+HaltingRecipe halting_recipe(const policy_recipe& r) {
+  HaltingRecipe out;
+  out.kind = r.kind == POLICY_RECIPE_FIXED ? HaltingRecipe::Kind::kFixed
+             : r.kind == POLICY_RECIPE_OPTIMAL ? HaltingRecipe::Kind::kOptimal
+                                               : HaltingRecipe::Kind::kAdaptive;
+  out.fixed_iteration = r.fixed_iteration;
+  out.theta = r.theta;
+  return out;
+}
+
+policy_recipe c_recipe(const HaltingRecipe& r) {
+  const policy_recipe_kind kind = r.kind == HaltingRecipe::Kind::kFixed     ? POLICY_RECIPE_FIXED
+                                  : r.kind == HaltingRecipe::Kind::kOptimal ? POLICY_RECIPE_OPTIMAL
+                                                                            : POLICY_RECIPE_ADAPTIVE;
+  return {kind, r.fixed_iteration, r.theta};
+}
+
+namespace {
+
+void copy_error(const char* text, char* error, size_t error_size) {
+  if (error != nullptr && error_size > 0) std::snprintf(error, error_size, "%s", text);
+}
+
+// The loop needs room for at least one iteration even when the model has no loop.
+int64_t halting_bound(const ModelInfo& m) { return m.iterations > 0 ? m.iterations : 1; }
+
+// 0 when S is within the bound and every input is set, else h.fail(...) saying which is not.
+int check_inputs(policy_handle& h, const policy_inputs& in) {
+  if (in.seq_len < 1 || in.seq_len > kModel.max_seq_len) {
+    return h.fail("sequence length %lld is outside 1..%lld (the bound the code was generated for)", static_cast<long long>(in.seq_len),
+                  static_cast<long long>(kModel.max_seq_len));
+  }
+  for (size_t i = 0; i < kModel.inputs.size(); ++i) {
+    if (input_data(in, static_cast<int>(i)) == nullptr) return h.fail("input '%s' is not set", kModel.inputs[i].name);
+  }
+  return 0;
+}
+
+int check_recipe(policy_handle& h, const policy_recipe& r) {
+  if (r.kind != POLICY_RECIPE_FIXED && r.kind != POLICY_RECIPE_OPTIMAL && r.kind != POLICY_RECIPE_ADAPTIVE) return h.fail("recipe: unknown kind");
+  if (r.kind == POLICY_RECIPE_FIXED && (r.fixed_iteration < 1 || r.fixed_iteration > kModel.iterations)) {
+    return h.fail("recipe fixed:%lld: k must be within 1..%lld", static_cast<long long>(r.fixed_iteration), static_cast<long long>(kModel.iterations));
+  }
+  if (r.kind == POLICY_RECIPE_ADAPTIVE && !(r.theta > 0.0 && r.theta <= 1.0)) return h.fail("recipe adaptive: theta must be in (0, 1]");
+  return 0;
+}
+
+int64_t resolved_dim(int64_t d, const policy_outputs& o) {
+  if (d == kSeqLenDim) return o.shape_seq_len;
+  if (d == kIterationsDim) return o.shape_iterations;
+  if (d == kIterationsPlusOneDim) return o.shape_iterations + 1;
+  return d;
+}
+
+policy_tensor no_tensor() { return {nullptr, POLICY_F32, 0, {}, nullptr}; }
+
+policy_tensor tensor_of(const TensorSpec& spec) {
+  policy_tensor t = no_tensor();
+  t.name = spec.name;
+  t.dtype = spec.dtype;
+  t.rank = spec.rank;
+  for (int d = 0; d < spec.rank; ++d) t.shape[d] = spec.shape[d];
+  return t;
+}
+
+}  // namespace
+}  // namespace loopvla::policy
+
+policy_handle::policy_handle(const char* weights_path, const loopvla::policy::ModelInfo& model)
+    : file(weights_path, model.layout_hash),
+      scratch(static_cast<size_t>(model.scratch_floats)),
+      decoded(static_cast<size_t>(model.decoded_floats)),
+      panel_scratch(static_cast<size_t>(model.panel_scratch_floats)),
+      halting(loopvla::policy::halting_recipe(model.default_recipe), loopvla::policy::halting_bound(model)),
+      arena_storage_(static_cast<size_t>(model.arena_bytes) + loopvla::policy::kArenaAlignment) {
+  const auto address = reinterpret_cast<uintptr_t>(arena_storage_.data());
+  const size_t alignment = loopvla::policy::kArenaAlignment;
+  arena = arena_storage_.data() + (alignment - address % alignment) % alignment;
+}
+
+int policy_handle::fail(const char* format, ...) {
+  va_list args;
+  va_start(args, format);
+  std::vsnprintf(error, sizeof error, format, args);
+  va_end(args);
+  return 1;
+}
+
+using loopvla::policy::kModel;
+
+extern "C" {
+
+policy_handle* policy_open(const char* weights_path, char* error, size_t error_size) {
+  if (weights_path == nullptr) {
+    loopvla::policy::copy_error("policy_open: the weights path must not be null", error, error_size);
+    return nullptr;
+  }
+  try {
+    return loopvla::policy::open_model(weights_path).release();
+  } catch (const std::exception& e) {
+    loopvla::policy::copy_error(e.what(), error, error_size);
+    return nullptr;
+  }
+}
+
+int policy_step(policy_handle* h, const policy_inputs* in, const policy_recipe* recipe, policy_outputs* out) {
+  if (h == nullptr) return 1;
+  if (in == nullptr || out == nullptr) return h->fail("policy_step: inputs and outputs must not be null");
+  const policy_recipe r = recipe != nullptr ? *recipe : kModel.default_recipe;
+  if (loopvla::policy::check_inputs(*h, *in) != 0 || loopvla::policy::check_recipe(*h, r) != 0) return 1;
+  try {
+    return loopvla::policy::forward(*h, *in, loopvla::policy::halting_recipe(r), *out);
+  } catch (const std::exception& e) {
+    return h->fail("%s", e.what());
+  }
+}
+
+const char* policy_last_error(const policy_handle* h) { return h != nullptr ? h->error : "no handle"; }
+
+void policy_close(policy_handle* h) { delete h; }
+
+int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size) {
+  if (recipe == nullptr) {
+    loopvla::policy::copy_error("policy_parse_recipe: recipe must not be null", error, error_size);
+    return 1;
+  }
+  try {
+    *recipe = loopvla::policy::c_recipe(loopvla::HaltingRecipe::parse(text != nullptr ? text : "", kModel.iterations));
+    return 0;
+  } catch (const std::exception& e) {
+    loopvla::policy::copy_error(e.what(), error, error_size);
+    return 1;
+  }
+}
+
+policy_recipe policy_default_recipe(void) { return kModel.default_recipe; }
+
+int policy_input_count(void) { return static_cast<int>(kModel.inputs.size()); }
+
+policy_tensor policy_input_spec(int index) {
+  if (index < 0 || index >= policy_input_count()) return loopvla::policy::no_tensor();
+  return loopvla::policy::tensor_of(kModel.inputs[static_cast<size_t>(index)]);
+}
+
+int policy_set_input(policy_inputs* in, int index, const void* data) {
+  if (in == nullptr || index < 0 || index >= policy_input_count()) return 1;
+  loopvla::policy::set_input(*in, index, data);
+  return 0;
+}
+
+int policy_output_count(void) { return static_cast<int>(kModel.outputs.size()); }
+
+policy_tensor policy_output(const policy_outputs* o, int index) {
+  if (o == nullptr || index < 0 || index >= policy_output_count()) return loopvla::policy::no_tensor();
+  policy_tensor t = loopvla::policy::tensor_of(kModel.outputs[static_cast<size_t>(index)]);
+  for (int d = 0; d < t.rank; ++d) t.shape[d] = loopvla::policy::resolved_dim(t.shape[d], *o);
+  t.data = loopvla::policy::output_data(*o, index);
+  return t;
+}
+
+}  // extern "C"

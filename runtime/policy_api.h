@@ -1,0 +1,63 @@
+/* The C API of every generated runtime: what does not depend on the model. A generated project's
+ * policy.h includes this header and adds the model's constants and the two structs whose fields
+ * are the model's inputs and outputs (policy_inputs, policy_outputs); runtime/policy_api.cpp
+ * implements these functions once for every model. C-compatible: robot code may be C.
+ */
+#ifndef LOOPVLA_RUNTIME_POLICY_API_H
+#define LOOPVLA_RUNTIME_POLICY_API_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct policy_handle policy_handle;
+/* Defined by the model's policy.h, one field per input or output, and the step's shape, which
+ * runtime/policy_api.cpp reads: policy_inputs.seq_len, policy_outputs.shape_seq_len and
+ * policy_outputs.shape_iterations. */
+typedef struct policy_inputs policy_inputs;
+typedef struct policy_outputs policy_outputs;
+
+typedef enum policy_recipe_kind { POLICY_RECIPE_FIXED = 0, POLICY_RECIPE_OPTIMAL = 1, POLICY_RECIPE_ADAPTIVE = 2 } policy_recipe_kind;
+typedef struct policy_recipe {
+  policy_recipe_kind kind;
+  int64_t fixed_iteration; /* fixed:k, 1..N */
+  double theta;            /* adaptive:theta, (0, 1] */
+} policy_recipe;
+
+/* Maps the packed weights file and checks its header, layout and checksum. NULL on failure, the
+ * reason in error (error_size > 0). */
+policy_handle* policy_open(const char* weights_path, char* error, size_t error_size);
+/* One control step: 0 on success, else non-zero and policy_last_error says why. recipe NULL: the
+ * model's default. Worst case: N iterations; no heap allocation, no I/O. */
+int policy_step(policy_handle* handle, const policy_inputs* inputs, const policy_recipe* recipe, policy_outputs* outputs);
+const char* policy_last_error(const policy_handle* handle);
+void policy_close(policy_handle* handle);
+
+/* "fixed:K", "optimal", "adaptive" or "adaptive:THETA"; 0 on success. */
+int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size);
+policy_recipe policy_default_recipe(void);
+
+/* Inputs and outputs by index, for generic tools (the policy program). */
+typedef enum policy_dtype { POLICY_F32 = 0, POLICY_I64 = 1 } policy_dtype;
+#define POLICY_MAX_RANK 8
+typedef struct policy_tensor {
+  const char* name;
+  policy_dtype dtype;
+  int rank;
+  int64_t shape[POLICY_MAX_RANK]; /* input specs: -1 is S */
+  const void* data;
+} policy_tensor;
+int policy_input_count(void);
+policy_tensor policy_input_spec(int index); /* name NULL: no such input */
+int policy_set_input(policy_inputs* inputs, int index, const void* data);
+int policy_output_count(void);
+policy_tensor policy_output(const policy_outputs* outputs, int index); /* name NULL: no such output */
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
