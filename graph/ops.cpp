@@ -13,6 +13,7 @@ constexpr uint8_t kAny = 255;  // max_operands of variadic ops
 using enum AttrType;
 constexpr bool kReq = true, kOpt = false;
 
+// arena_offset: files written before the memory plan left the IR carry it; it is read by nothing.
 constexpr AttrSpec kCommon[] = {{"mark", kString, kOpt}, {"arena_offset", kInt, kOpt}};
 constexpr AttrSpec kNamed[] = {{"name", kString, kReq}};
 constexpr AttrSpec kEps[] = {{"eps", kFloat, kReq}};

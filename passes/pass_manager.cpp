@@ -60,8 +60,7 @@ void run_quantize(Graph& g, PassContext& c) {
 void run_plan_memory(Graph& g, PassContext& c) {
   const int64_t seq_len = c.plan_seq_len > 0 ? c.plan_seq_len : default_plan_seq_len(g);
   if (seq_len > g.seq_bound()) throw InputError("--plan-seq-len must be within 1.." + std::to_string(g.seq_bound()));
-  c.plan = plan_memory(g, seq_len);
-  annotate_memory_plan(g, c.plan);
+  c.plan = plan_memory(g, seq_len);  // reported, not recorded in the IR: codegen plans at its own bound
 }
 
 // Passes that read no parameters.

@@ -136,7 +136,7 @@ TEST(CliPrint, PassesPrintAfterAndTimes) {
 }
 
 // The pipelines are named pass lists: `print --passes convert` runs what `convert` runs, and
-// `--passes optimize` what `optimize` runs (the memory plan included).
+// `--passes optimize` what `optimize` runs.
 TEST(CliPrint, NamedPipelinesRunWhatTheCommandsRun) {
   const test::ScratchDir dir;
   const std::string tiny = test::data_path("hf-tiny/qwen3"), loop = dir.file("loop.safetensors");
@@ -147,14 +147,14 @@ TEST(CliPrint, NamedPipelinesRunWhatTheCommandsRun) {
   EXPECT_EQ(printed.output, run_cli("print " + loop).output);
   EXPECT_NE(printed.output.find("loop("), std::string::npos);
 
-  // The tiny model's bound (16 positions) is below 256: the plan follows the graph's bound.
+  // The tiny model's bound (16 positions) is below 256: the memory plan follows the graph's bound.
   const std::string optimized = dir.file("opt.safetensors");
   const auto optimize = run_cli("optimize " + loop + " -o " + optimized);
   ASSERT_EQ(optimize.exit_code, 0) << optimize.output;
   const auto replanned = run_cli("print " + loop + " --passes optimize");
   ASSERT_EQ(replanned.exit_code, 0) << replanned.output;
   EXPECT_EQ(replanned.output, run_cli("print " + optimized).output);
-  EXPECT_NE(replanned.output.find("arena_offset"), std::string::npos);
+  EXPECT_NE(replanned.output.find("gate_up_swiglu("), std::string::npos);
 
   // Conversion passes need the spec, which only an HF directory with the convert flags gives.
   const auto refused = run_cli("print " + loop + " --passes truncate");

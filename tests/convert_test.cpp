@@ -265,14 +265,14 @@ TEST(Convert, LoopAndOptimizedGraphsRoundTripThroughText) {
       OptimizeOptions opt;
       parse_quantize_flag(quantize, opt.quantize);
       const std::string optimized = dir.file(std::string(head) + "-" + quantize.substr(0, 4) + ".safetensors");
-      optimize_model(path, optimized, opt);
+      const auto optimized_config = optimize_model(path, optimized, opt);
       const Graph g = expect_round_trip(optimized);
-      // It is an optimized graph: fused projections and norms, folded tables, a memory plan.
+      // It is an optimized graph: fused projections and norms, folded tables (the memory plan is a
+      // report in loopvla.config, not part of the IR: codegen plans at its own bound).
       std::map<OpKind, int> kinds;
-      int planned = 0, rope_with_tables = 0;
+      int rope_with_tables = 0;
       for_each_node(g, [&](ValueId id) {
         ++kinds[g.node(id).kind];
-        planned += g.node(id).attrs.count("arena_offset") != 0;
         rope_with_tables += g.node(id).kind == OpKind::kRope && g.node(id).operands.size() == 4;
       });
       EXPECT_GT(kinds[OpKind::kGateUpSwiglu], 0) << optimized;
@@ -281,7 +281,7 @@ TEST(Convert, LoopAndOptimizedGraphsRoundTripThroughText) {
       EXPECT_GT(rope_with_tables, 0) << optimized << ": RoPE reads folded cos/sin tables";
       EXPECT_EQ(kinds[OpKind::kLoopIndexEncoding], 0) << optimized << ": folded into a table (where a head has one)";
       EXPECT_EQ(kinds[OpKind::kDequantize] > 0, quantize != "none") << optimized;
-      EXPECT_GT(planned, 0) << optimized;
+      EXPECT_GT(optimized_config.at("optimize").at("memory_plan").at("arena_bytes").get<int64_t>(), 0) << optimized;
     }
   }
 }
