@@ -8,6 +8,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "runtime/exec_context.h"
+
 namespace loopvla::kernels {
 
 enum class Mode : uint8_t { kReference, kFast };
@@ -32,6 +34,7 @@ struct LinearWeights {
   const float* plain = nullptr;
   const float* packed = nullptr;
   QuantizedPanels quantized = {};
+  const uint16_t* bf16 = nullptr;  // pack_bf16_linear_weights layout: when set, the bf16 GEMM runs (both modes)
 };
 
 // The fast path's layout: panels of kLinearPanel outputs (the last padded with zeros), each
@@ -54,6 +57,34 @@ void pack_quantized_linear(const uint8_t* payload, const float* scale, int64_t o
 // the sequential dot product over k (fused multiply-add where the ISA has it) plus bias, so a row
 // gives the same bits whichever other rows it is computed with.
 void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y);
+
+// --- Threaded kernels (runtime/exec_context.h): the same bits as the single-threaded calls above
+// and below, for any thread count; scratch from the context, sized by the *_context_scratch_floats.
+
+// Rows the f32 and bf16 GEMMs repack x in (a multiple of every ISA's register tile height).
+inline constexpr int64_t kGemmRowTile = 6;
+inline int64_t round_up_rows(int64_t rows) { return (rows + kGemmRowTile - 1) / kGemmRowTile * kGemmRowTile; }
+// linear with a context: x repacked once (all threads), output columns split between threads;
+// quantized weights dequantized per column tile into each thread's panel block.
+inline int64_t linear_context_scratch_floats(int64_t rows, int64_t in, int threads) {
+  return round_up_rows(rows) * in + threads * quantized_panel_scratch_floats(in);
+}
+void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y,
+            const ExecContext& context);
+
+// --- bf16 compute: weights rounded to bf16 once (packed), x rounded to bf16 (nearest-even,
+// denormals to zero: VCVTNEPS2BF16) at the GEMM input, products accumulated in f32. Each output is
+// the chain over k pairs p of acc = fma(x[2p+1], w[2p+1], acc) then fma(x[2p], w[2p], acc) from 0
+// (denormal inputs and results flushed: exactly VDPBF16PS), then + bias. The AVX512-BF16 path and
+// the portable one (Mode::kReference, and kFast where the ISA lacks it) give the same bits.
+// Layout: panels of kLinearPanel outputs, k pairs in order, per pair 32 outputs x {k even, k odd}:
+// packed[((panel * pairs + p) * 32 + c) * 2 + j] = bf16(w[panel * 32 + c, 2p + j]), zero-padded.
+inline int64_t bf16_pairs(int64_t in) { return (in + 1) / 2; }
+inline int64_t packed_bf16_linear_elements(int64_t out, int64_t in) { return (out + kLinearPanel - 1) / kLinearPanel * kLinearPanel * bf16_pairs(in) * 2; }
+void pack_bf16_linear_weights(const float* w, int64_t out, int64_t in, uint16_t* packed);       // rounds to bf16
+void pack_bf16_linear_weights(const uint16_t* w, int64_t out, int64_t in, uint16_t* packed);    // bf16 bits as they are
+// Whether the bf16 GEMM runs on AVX512-BF16 instructions in this build on this CPU (else the portable path).
+bool bf16_gemm_uses_avx512();
 
 // y = x / sqrt(mean(x^2) + eps) * gamma, per row of `dim` elements.
 void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, double eps, float* y);
@@ -144,6 +175,13 @@ inline bool mask_allows(const AttentionMask& m, int64_t i, int64_t j) {
 inline int64_t attention_scratch_floats(int64_t kv_len, int64_t head_dim) { return kv_len + kv_len * head_dim; }
 void attention(Mode mode, const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
                int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch);
+// With a context: query heads split between threads (each with its own scores and keys scratch).
+inline int64_t attention_context_scratch_floats(int64_t kv_len, int64_t head_dim, int threads) {
+  return threads * attention_scratch_floats(kv_len, head_dim);
+}
+void attention(Mode mode, const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out,
+               const ExecContext& context);
 
 // y[rows, f] = silu(gate) * up where [gate | up] = x w^T (+ bias), w [2f, in]: the fused MLP
 // projection, computed in blocks of rows through `scratch` (gate_up_swiglu_scratch_floats(f)).
@@ -151,6 +189,15 @@ inline constexpr int64_t kSwigluRowBlock = 16;
 inline int64_t gate_up_swiglu_scratch_floats(int64_t f) { return kSwigluRowBlock * 2 * f; }
 void gate_up_swiglu(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t f, const float* bias, float* scratch,
                     float* y);
+// With a context: blocks of up to kSwigluContextRows rows (the threaded GEMM streams the weights
+// once per block), silu(gate) * up split over rows.
+inline constexpr int64_t kSwigluContextRows = 256;
+inline int64_t gate_up_swiglu_context_scratch_floats(int64_t rows, int64_t in, int64_t f, int threads) {
+  const int64_t block = rows < kSwigluContextRows ? rows : kSwigluContextRows;
+  return block * 2 * f + linear_context_scratch_floats(block, in, threads);
+}
+void gate_up_swiglu(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t f, const float* bias, float* y,
+                    const ExecContext& context);
 
 // y = (x - mean) / sqrt(var + eps) * gamma + beta, per row of `dim` elements.
 void layer_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, const float* beta, double eps, float* y);

@@ -7,9 +7,11 @@
 set(LOOPVLA_RUNTIME_ISA_KERNELS
   kernels/attention.cpp
   kernels/linear.cpp
+  kernels/linear_bf16.cpp
 )
 # Kernels compiled portably (LOOPVLA_KERNEL_OPTIONS).
 set(LOOPVLA_RUNTIME_PORTABLE_KERNELS
+  kernels/bf16.cpp
   kernels/elementwise.cpp
   kernels/reference.cpp
   kernels/rope.cpp
@@ -20,6 +22,7 @@ set(LOOPVLA_RUNTIME_POLICY_SOURCES
   halting.cpp
   mapped_file.cpp
   packed_weights.cpp
+  thread_pool.cpp
 )
 # Host tensors and position ids: the policy program and loopvla itself.
 set(LOOPVLA_RUNTIME_HOST_SOURCES
@@ -42,14 +45,17 @@ set(LOOPVLA_RUNTIME_PROGRAM_SOURCES
 set(LOOPVLA_RUNTIME_HEADERS
   dtype.h
   error.h
+  exec_context.h
   halting.h
   host_tensor.h
   kernels.h
+  kernels/bf16_math.h
   kernels/internal.h
   kernels/simd.h
   mapped_file.h
   packed_weights.h
   positions.h
+  thread_pool.h
   io/atomic_file.h
   io/byte_sink.h
   io/safetensors.h

@@ -93,37 +93,47 @@ void weighted_values(const float* p, const float* v, int64_t v_stride, int64_t k
   for (int64_t d = 0; d < v_dim; ++d) out[d] *= inv_total;
 }
 
-}  // namespace
-
-// Per kv head: its keys transposed once (kt[d, j]), so a query's scores are broadcast-multiply-adds
-// over contiguous key vectors (score_j = sequential sum over d of q_d k_jd); then a max-shifted
-// softmax and the value rows accumulated.
-void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
-               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch) {
+// Query heads [h_begin, h_end): each kv head's keys transposed once when its first query head comes
+// (kt[d, j]), so a query's scores are broadcast-multiply-adds over contiguous key vectors (score_j
+// = sequential sum over d of q_d k_jd); then a max-shifted softmax and the value rows accumulated.
+// A (head, query) row's bits do not depend on which heads are computed together.
+void attention_heads(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads, int64_t kv_heads,
+                     int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch, int64_t h_begin,
+                     int64_t h_end) {
   const int64_t group = q_heads / kv_heads;
   float* const scores = scratch;
   float* const kt = scratch + kv_len;
-  for (int64_t kvh = 0; kvh < kv_heads; ++kvh) {
-    for (int64_t j = 0; j < kv_len; ++j) {
-      const float* kj = k + (j * kv_heads + kvh) * head_dim;
-      for (int64_t d = 0; d < head_dim; ++d) kt[d * kv_len + j] = kj[d];
-    }
-    for (int64_t h = kvh * group; h < (kvh + 1) * group; ++h) {
-      for (int64_t t = 0; t < q_len; ++t) {
-        const float* qt = q + (t * q_heads + h) * head_dim;
-        key_scores(qt, kt, kv_len, head_dim, scores);
-        apply_mask(mask, t, kv_len, scale, scores);
-        float max_score = -std::numeric_limits<float>::infinity();
-        for (int64_t j = 0; j < kv_len; ++j) max_score = std::max(max_score, scores[j]);
-        float total = 0;
-        for (int64_t j = 0; j < kv_len; ++j) {
-          scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
-          total += scores[j];
-        }
-        weighted_values(scores, v + kvh * v_dim, kv_heads * v_dim, kv_len, v_dim, 1.0f / total, out + (t * q_heads + h) * v_dim);
+  int64_t transposed = -1;  // the kv head whose keys kt holds
+  for (int64_t h = h_begin; h < h_end; ++h) {
+    const int64_t kvh = h / group;
+    if (kvh != transposed) {
+      for (int64_t j = 0; j < kv_len; ++j) {
+        const float* kj = k + (j * kv_heads + kvh) * head_dim;
+        for (int64_t d = 0; d < head_dim; ++d) kt[d * kv_len + j] = kj[d];
       }
+      transposed = kvh;
+    }
+    for (int64_t t = 0; t < q_len; ++t) {
+      const float* qt = q + (t * q_heads + h) * head_dim;
+      key_scores(qt, kt, kv_len, head_dim, scores);
+      apply_mask(mask, t, kv_len, scale, scores);
+      float max_score = -std::numeric_limits<float>::infinity();
+      for (int64_t j = 0; j < kv_len; ++j) max_score = std::max(max_score, scores[j]);
+      float total = 0;
+      for (int64_t j = 0; j < kv_len; ++j) {
+        scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
+        total += scores[j];
+      }
+      weighted_values(scores, v + kvh * v_dim, kv_heads * v_dim, kv_len, v_dim, 1.0f / total, out + (t * q_heads + h) * v_dim);
     }
   }
+}
+
+}  // namespace
+
+void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch) {
+  attention_heads(q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out, scratch, 0, q_heads);
 }
 
 }  // namespace fast
@@ -134,6 +144,21 @@ void attention(Mode mode, const float* q, const float* k, const float* v, int64_
     return reference::attention(q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out);
   }
   fast::attention(q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out, scratch);
+}
+
+// Query heads split between threads, each with its own scratch: the same rows the single-threaded
+// call computes, by the same function.
+void attention(Mode mode, const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
+               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out,
+               const ExecContext& context) {
+  if (mode == Mode::kReference) {
+    return reference::attention(q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out);
+  }
+  const int64_t per_thread = attention_scratch_floats(kv_len, head_dim);
+  ThreadPool* pool = q_len * kv_len * q_heads * head_dim >= (int64_t{1} << 16) ? context.pool : nullptr;
+  parallel_for(pool, q_heads, [&](int64_t begin, int64_t end, int t) {
+    fast::attention_heads(q, k, v, q_len, kv_len, q_heads, kv_heads, head_dim, v_dim, scale, mask, out, context.scratch + t * per_thread, begin, end);
+  });
 }
 
 }  // namespace loopvla::kernels

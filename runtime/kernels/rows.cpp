@@ -81,6 +81,25 @@ void gate_up_swiglu(Mode mode, const float* x, int64_t rows, int64_t in, const L
   }
 }
 
+void gate_up_swiglu(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t f, const float* bias, float* y,
+                    const ExecContext& context) {
+  const int64_t block_rows = std::min(kSwigluContextRows, rows);
+  float* const gate_up = context.scratch;
+  const ExecContext rest = context.after(block_rows * 2 * f);
+  for (int64_t first = 0; first < rows; first += block_rows) {
+    const int64_t block = std::min(block_rows, rows - first);
+    linear(mode, x + first * in, block, in, w, 2 * f, bias, gate_up, rest);
+    ThreadPool* pool = block * f >= (int64_t{1} << 14) ? context.pool : nullptr;
+    parallel_for(pool, block, [&](int64_t begin, int64_t end, int) {
+      for (int64_t r = begin; r < end; ++r) {
+        float* gate = gate_up + r * 2 * f;
+        silu(gate, gate, f);
+        mul(gate, gate + f, y + (first + r) * f, f);
+      }
+    });
+  }
+}
+
 void dequantize_int8(const uint8_t* payload, const float* scale, int64_t rows, int64_t cols, float* w) {
   for (int64_t i = 0; i < rows * cols; ++i) w[i] = static_cast<float>(static_cast<int8_t>(payload[i])) * scale[i / cols];
 }
