@@ -7,8 +7,10 @@ add_executable(bench_optimize bench_optimize.cpp)
 target_link_libraries(bench_optimize PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter benchmark::benchmark)
 
 # Eigen is only the baseline here: the runtime's own GEMM does not use it.
-add_executable(bench_gemm bench_gemm.cpp)
+add_executable(bench_gemm bench_gemm.cpp legacy_linear.cpp)
 target_link_libraries(bench_gemm PRIVATE loopvla_runtime Eigen3::Eigen)
+# The baseline kernel is compiled as the runtime's ISA kernels are (runtime/CMakeLists.txt).
+set_source_files_properties(legacy_linear.cpp PROPERTIES COMPILE_OPTIONS "${LOOPVLA_FAST_KERNEL_OPTIONS}")
 if(LOOPVLA_NATIVE_KERNELS AND LOOPVLA_HAS_MARCH_NATIVE)
   # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them.
   target_compile_options(bench_gemm PRIVATE -march=native $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)

@@ -19,6 +19,9 @@ Command add_optimize(CLI::App& app) {
   sub->add_option("-o,--output", args->out, "optimized .safetensors to write")->required();
   sub->add_option("--passes", args->options.passes, "default | none | comma-separated passes (fuse_qkv, fuse_gate_up, fold_norm_gamma, fuse_add_rms_norm, fold_constants, cse, dce)")->capture_default_str();
   sub->add_option("--quantize", args->quantize, "none | int8 | int4:gG (G = 32, 64, 128)")->capture_default_str();
+  sub->add_option("--precision", args->options.precision, "f32 | bf16 (decoder-layer linears: bf16 weights and GEMM inputs, f32 accumulation)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"f32", "bf16"}));
   sub->add_option("--calibration", args->options.calibration, "int8 or int4: calibration inputs (safetensors: input_ids [samples, S]); codes and scales minimize each layer's output error");
   sub->add_option("--keep-f32", args->options.quantize.keep_f32, "keep weights whose names contain PATTERN in float");
   sub->add_option("--print-after", args->print_after, "dump the graph after a pass (or 'all')");

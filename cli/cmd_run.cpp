@@ -41,6 +41,7 @@ void print_halting_summary(const std::map<std::string, HostTensor>& outputs) {
 Command add_run(CLI::App& app) {
   struct Args {
     std::string model, inputs, tokens, out, outputs, mark, recipe, kernels = "fast";
+    int threads = 0;
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("run", "Run a model on inputs with the reference interpreter");
@@ -52,6 +53,7 @@ Command add_run(CLI::App& app) {
   sub->add_option("--mark", args->mark, "'all': also write every layer's output, named by layer");
   sub->add_option("--kernels", args->kernels, "fast | reference (the scalar oracle)")->capture_default_str();
   sub->add_option("--recipe", args->recipe, "halting recipe for loop models: fixed:K | optimal | adaptive:THETA");
+  sub->add_option("--threads", args->threads, "kernel threads (default: the online cores; results do not depend on it)")->check(CLI::NonNegativeNumber);
   return [args] {
     if (args->inputs.empty() == args->tokens.empty()) throw InputError("give exactly one of --inputs and --tokens");
     if (!args->mark.empty() && args->mark != "all") throw InputError("--mark accepts only 'all'");
@@ -69,7 +71,7 @@ Command add_run(CLI::App& app) {
     options.mode = args->kernels == "fast" ? kernels::Mode::kFast : kernels::Mode::kReference;
     options.mark_all = args->mark == "all";
     options.recipe = args->recipe;
-    auto outputs = Interpreter(graph).run(inputs, options);
+    auto outputs = Interpreter(graph, args->threads).run(inputs, options);
     if (!args->outputs.empty()) {
       std::map<std::string, HostTensor> kept;
       for (const auto& name : split_list(args->outputs)) {

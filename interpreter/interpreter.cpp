@@ -6,6 +6,7 @@
 #include <functional>
 #include <optional>
 #include <set>
+#include <variant>
 
 #include "graph/constants.h"
 #include "interpreter/kernel_params.h"
@@ -32,15 +33,43 @@ std::vector<float> dequantize_weight(const Graph& g, const Node& n) {
   return out;
 }
 
+bool is_projection(const Node& n) { return n.kind == OpKind::kLinear || n.kind == OpKind::kGateUpSwiglu; }
+
+// Calls fn(user, operand index, operand) for every operand of every node, loop bodies included.
+template <class Fn>
+void for_each_operand(const Graph& g, const std::vector<ValueId>& block, const Fn& fn) {
+  for (ValueId id : block) {
+    const Node& n = g.node(id);
+    for (size_t i = 0; i < n.operands.size(); ++i) fn(n, i, n.operands[i]);
+    if (n.region) for_each_operand(g, n.region->nodes, fn);
+  }
+}
+
+// The graph's compute precision (graph attribute `precision`, set by the cast_bf16 pass).
+bool bf16_precision(const Graph& g) {
+  const auto it = g.attrs().find("precision");
+  return it != g.attrs().end() && std::holds_alternative<std::string>(it->second) && std::get<std::string>(it->second) == "bf16";
+}
+
 }  // namespace
 
-Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
+Interpreter::Interpreter(const Graph& graph, int threads)
+    : graph_(graph), pool_(std::make_unique<ThreadPool>(threads > 0 ? threads : ThreadPool::default_threads())), pool_lock_(std::make_unique<std::mutex>()) {
   // Constant folding at load: dequantized weights are computed once, not once per step.
   for (ValueId id : graph.top()) {
     if (graph.node(id).kind == OpKind::kDequantize) folded_[id] = dequantize_weight(graph, graph.node(id));
   }
+  // bf16: the BF16 weights of linears packed from their bits; those used by nothing else are never
+  // converted to f32 (a BF16 checkpoint is held at its own size).
+  std::set<std::string> needs_f32;
+  if (bf16_precision(graph)) pack_bf16_linear_weights(graph.top());
+  for_each_operand(graph, graph.top(), [&](const Node& user, size_t index, ValueId op) {
+    const Node& w = graph.node(op);
+    if (w.kind == OpKind::kWeight && !(index == 1 && is_projection(user) && packed_bf16_.count(op))) needs_f32.insert(attr_string(w, "name"));
+  });
   for (const auto& [name, ref] : graph.weights()) {
     if (!is_float_dtype(ref.dtype)) continue;  // quantized payloads are read raw by dequantize
+    if (ref.dtype == DType::kBF16 && !packed_bf16_.empty() && !needs_f32.count(name)) continue;
     Weight w;
     const std::span<const std::byte> bytes = resident_bytes(ref);
     const bool aligned = reinterpret_cast<uintptr_t>(bytes.data()) % alignof(float) == 0;
@@ -57,7 +86,7 @@ Interpreter::Interpreter(const Graph& graph) : graph_(graph) {
 
 const float* Interpreter::constant_floats(ValueId id) const {
   const Node& n = graph_.node(id);
-  if (n.kind == OpKind::kWeight) return weights_.at(attr_string(n, "name")).data;
+  if (n.kind == OpKind::kWeight) return weights_.at(attr_string(n, "name")).data;  // (a bf16-only weight is never asked for)
   if (n.kind == OpKind::kDequantize) return folded_.at(id).data();
   return nullptr;
 }
@@ -69,12 +98,33 @@ void Interpreter::pack_linear_weights(const std::vector<ValueId>& block) {
     if (n.region) pack_linear_weights(n.region->nodes);
     if (n.kind != OpKind::kLinear && n.kind != OpKind::kGateUpSwiglu) continue;
     const ValueId w = n.operands[1];
+    if (packed_bf16_.count(w)) continue;
     const float* plain = constant_floats(w);
     if (plain == nullptr || packed_.count(w)) continue;
     const auto& dims = graph_.node(w).type.dims;
     std::vector<float>& packed = packed_[w];
     packed.resize(static_cast<size_t>(kernels::packed_linear_floats(dims[0], dims[1])));
     kernels::pack_linear_weights(plain, dims[0], dims[1], packed.data());
+  }
+}
+
+// Precision bf16: the BF16 weight constants of linears, packed from their bits (no f32 copy).
+void Interpreter::pack_bf16_linear_weights(const std::vector<ValueId>& block) {
+  for (ValueId id : block) {
+    const Node& n = graph_.node(id);
+    if (n.region) pack_bf16_linear_weights(n.region->nodes);
+    if (!is_projection(n)) continue;
+    const ValueId w = n.operands[1];
+    const Node& weight = graph_.node(w);
+    if (weight.kind != OpKind::kWeight || packed_bf16_.count(w)) continue;
+    const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
+    if (ref.dtype != DType::kBF16) continue;
+    const std::span<const std::byte> bytes = resident_bytes(ref);
+    std::vector<uint16_t> bits(bytes.size() / sizeof(uint16_t));
+    std::memcpy(bits.data(), bytes.data(), bits.size() * sizeof(uint16_t));  // the mapping may be unaligned
+    std::vector<uint16_t>& packed = packed_bf16_[w];
+    packed.resize(static_cast<size_t>(kernels::packed_bf16_linear_elements(ref.shape[0], ref.shape[1])));
+    kernels::pack_bf16_linear_weights(bits.data(), ref.shape[0], ref.shape[1], packed.data());
   }
 }
 
@@ -135,6 +185,11 @@ class Execution {
   // Both layouts of a linear's weight operand: constants were packed at load; anything else is
   // packed here, once per run.
   kernels::LinearWeights linear_weights(ValueId id) {
+    if (const auto it = in_.packed_bf16_.find(id); it != in_.packed_bf16_.end()) {
+      kernels::LinearWeights w;
+      w.bf16 = it->second.data();
+      return w;
+    }
     if (const auto it = in_.packed_.find(id); it != in_.packed_.end()) return {floats(id), it->second.data()};
     const std::vector<int64_t> dims = concrete(g_.node(id).type);
     std::vector<float>& packed = packed_here_[id];
@@ -142,6 +197,13 @@ class Execution {
     kernels::pack_linear_weights(floats(id), dims[0], dims[1], packed.data());
     return {floats(id), packed.data()};
   }
+
+  // The kernels' context: the interpreter's pool and this run's scratch, grown to `floats`.
+  kernels::ExecContext context(int64_t floats) {
+    if (scratch_.size() < static_cast<size_t>(floats)) scratch_.resize(static_cast<size_t>(floats));
+    return {in_.pool_.get(), scratch_.data(), static_cast<int64_t>(scratch_.size())};
+  }
+  int threads() const { return in_.pool_->size(); }
 
   HostTensor& fresh(ValueId id) {
     HostTensor& t = values_[static_cast<size_t>(id)];
@@ -207,9 +269,10 @@ class Execution {
       case OpKind::kLinear: {
         HostTensor& y = fresh(id);
         const int64_t in = g_.node(n.operands[1]).type.dims[1];
-        const int64_t out = y.shape.back();
-        kernels::linear(options_.mode, floats(n.operands[0]), y.element_count() / out, in, linear_weights(n.operands[1]), out,
-                        n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, y.f32.data());
+        const int64_t out = y.shape.back(), rows = y.element_count() / out;
+        const kernels::LinearWeights w = linear_weights(n.operands[1]);
+        kernels::linear(options_.mode, floats(n.operands[0]), rows, in, w, out, n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, y.f32.data(),
+                        context(kernels::linear_context_scratch_floats(rows, in, threads())));
         return;
       }
       case OpKind::kAdd: return run_add(id);
@@ -333,9 +396,9 @@ class Execution {
       mask.token_types = value(n.operands[3]).i64.data();
       mask.action_bidirectional = attr_int(n, "action_bidirectional") != 0;
     }
-    std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(k[0], q[2])));
     kernels::attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), q[0], k[0], q[1], k[1], q[2],
-                       y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data(), scratch.data());
+                       y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data(),
+                       context(kernels::attention_context_scratch_floats(k[0], q[2], threads())));
   }
 
   // a + b, where b is either the same shape or a trailing-dims tensor repeated over a's rows.
@@ -395,9 +458,9 @@ class Execution {
     const Node& n = g_.node(id);
     HostTensor& y = fresh(id);
     const int64_t f = y.shape.back(), in = g_.node(n.operands[1]).type.dims[1], rows = y.element_count() / f;
-    std::vector<float> scratch(static_cast<size_t>(kernels::gate_up_swiglu_scratch_floats(f)));
-    kernels::gate_up_swiglu(options_.mode, floats(n.operands[0]), rows, in, linear_weights(n.operands[1]), f, n.operands.size() == 3 ? floats(n.operands[2]) : nullptr,
-                            scratch.data(), y.f32.data());
+    const kernels::LinearWeights w = linear_weights(n.operands[1]);
+    kernels::gate_up_swiglu(options_.mode, floats(n.operands[0]), rows, in, w, f, n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, y.f32.data(),
+                            context(kernels::gate_up_swiglu_context_scratch_floats(rows, in, f, threads())));
   }
 
   void run_loop_index_encoding(ValueId id) {
@@ -482,6 +545,7 @@ class Execution {
   std::map<ValueId, std::map<std::string, HostTensor>> halting_results_;
   std::map<std::string, HostTensor> marks_;
   std::map<ValueId, std::vector<float>> packed_here_;
+  std::vector<float> scratch_;  // the kernels' context scratch, grown to the largest call
   std::map<ValueId, HostTensor> fused_norms_;  // add_rms_norm's normalized output, until its fused_norm runs
   int64_t seq_ = 0;
 
@@ -491,10 +555,12 @@ class Execution {
 };
 
 std::map<std::string, HostTensor> Interpreter::run(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const {
+  const std::lock_guard<std::mutex> one_run_at_a_time(*pool_lock_);
   return Execution(*this, options).run(inputs);
 }
 
 Interpreter::Traced Interpreter::run_traced(const std::map<std::string, HostTensor>& inputs, const RunOptions& options) const {
+  const std::lock_guard<std::mutex> one_run_at_a_time(*pool_lock_);
   Execution execution(*this, options);
   Traced traced;
   traced.outputs = execution.run(inputs);

@@ -3,6 +3,8 @@
 #pragma once
 
 #include <map>
+#include <memory>
+#include <mutex>
 #include <set>
 #include <string>
 #include <vector>
@@ -10,6 +12,7 @@
 #include "graph/ir.h"
 #include "runtime/host_tensor.h"
 #include "runtime/kernels.h"
+#include "runtime/thread_pool.h"
 
 namespace loopvla {
 
@@ -18,12 +21,16 @@ struct RunOptions {
   bool mark_all = false;  // also return every value marked for bisection, under its mark label
   std::string recipe;     // overrides every halting loop's recipe when not empty
   std::set<ValueId> capture;  // values whose rows to collect every time they are computed (calibration)
+  int threads = 0;            // interpreters made for this run (verify's stages): their thread count; 0: the online cores
 };
 
 class Interpreter {
  public:
-  // Weights are converted to f32 once here (F32 weights that are aligned are used in place).
-  explicit Interpreter(const Graph& graph);
+  // Weights are converted to f32 once here (F32 weights that are aligned are used in place),
+  // except, when the graph's `precision` attribute is "bf16", the BF16 weights of linears, which
+  // are packed once in the bf16 GEMM's layout and never expanded. The kernels run on a pool of
+  // `threads` threads made here (0: the online cores); outputs do not depend on the count.
+  explicit Interpreter(const Graph& graph, int threads = 0);
 
   // Inputs by name (every graph input must be given, with the declared dtype and a shape that
   // binds S consistently). Returns the graph's outputs, plus marked values with mark_all.
@@ -43,12 +50,16 @@ class Interpreter {
     const float* data = nullptr;
   };
   const Graph& graph_;
+  std::unique_ptr<ThreadPool> pool_;
+  std::unique_ptr<std::mutex> pool_lock_;  // runs share the pool one at a time
   std::map<std::string, Weight> weights_;
   std::map<ValueId, std::vector<float>> folded_;  // constants computed at load (dequantized weights)
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
+  std::map<ValueId, std::vector<uint16_t>> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
 
   const float* constant_floats(ValueId id) const;  // null for computed values
   void pack_linear_weights(const std::vector<ValueId>& block);
+  void pack_bf16_linear_weights(const std::vector<ValueId>& block);
 
   friend class Execution;
 };

@@ -8,6 +8,7 @@ add_library(loopvla_passes
   fusion_norm.cpp
   calibrate.cpp
   calibration_inputs.cpp
+  cast_bf16.cpp
   quantize.cpp
   loop_spec.cpp
   loopvla_passes.cpp

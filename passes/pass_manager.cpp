@@ -70,6 +70,8 @@ Pass plain(std::string name, void (*fn)(Graph&)) {
 
 }  // namespace
 
+void cast_bf16(Graph& g);  // passes/cast_bf16.cpp
+
 PassManager::PassManager(const std::vector<std::string>& names) {
   for (const auto& name : names) add(find_pass(name));
 }
@@ -115,6 +117,7 @@ const std::vector<Pass>& registered_passes() {
       plain("fold_norm_gamma", fold_norm_gamma),
       plain("cse", eliminate_common_subexpressions),
       plain("fold_constants", fold_constants),
+      plain("cast_bf16", cast_bf16),  // passes/cast_bf16.cpp: precision bf16 (optimize --precision bf16)
       {"quantize", run_quantize},
       {"plan_memory", run_plan_memory},
   };

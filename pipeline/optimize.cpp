@@ -43,6 +43,8 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
   std::vector<std::string> names = o.passes == "default" ? default_optimization_passes()
                                    : o.passes == "none"  ? std::vector<std::string>{}
                                                          : expand_pass_list(o.passes);
+  if (o.precision != "f32" && o.precision != "bf16") throw InputError("--precision '" + o.precision + "' is not f32 or bf16");
+  if (o.precision == "bf16") names.push_back("cast_bf16");
   PassManager pipeline(names);
   const auto& all = pipeline_passes("optimize");
   for (auto it = std::find(all.begin(), all.end(), "quantize"); it != all.end(); ++it) pipeline.add(find_pass(*it));
@@ -58,7 +60,7 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
   if (o.pass_options.log) *o.pass_options.log << describe_memory_plan(plan) << "\n";
   names.push_back((o.quantize.format == "int4" ? "quantize:int4:g" + std::to_string(o.quantize.group) : "quantize:" + o.quantize.format) +
                   (o.calibration.empty() ? "" : ":calibrated"));
-  config["optimize"] = {{"passes", names}, {"source", in_path},
+  config["optimize"] = {{"passes", names}, {"source", in_path}, {"precision", o.precision},
                         {"memory_plan", {{"seq_len", plan.seq_len}, {"arena_bytes", plan.arena_bytes}, {"naive_bytes", plan.naive_bytes}, {"buffers", plan.buffers.size()}}}};
   write_model_file(out_path, graph, config);
   return config;

@@ -24,6 +24,7 @@ loopvla_test(kernels_test kernels_test.cpp kernels_threaded_test.cpp halting_tes
 loopvla_test(convert_test convert_test.cpp)
 loopvla_test(verify_test verify_test.cpp)
 loopvla_test(optimize_test optimize_test.cpp)
+loopvla_test(precision_test precision_test.cpp)
 target_link_libraries(verify_test PRIVATE loopvla_verify)
 
 # Independent float64 reference (Debian's python3 + numpy, installed by scripts/setup.sh).

@@ -53,16 +53,7 @@ Models& models() {
   return m;
 }
 
-std::map<std::string, HostTensor> inputs_for(const Graph& g, uint64_t seed) {
-  SplitMix64 rng(seed);
-  std::vector<int64_t> ids;
-  for (int i = 0; i < 48; ++i) ids.push_back(static_cast<int64_t>(rng.next() % 1000));
-  ids.insert(ids.end(), 8, 1022);  // action placeholders (vocab - 2)
-  ids.insert(ids.end(), 3, 1023);  // sufficiency placeholders (vocab - 1)
-  std::map<std::string, HostTensor> in = {{"input_ids", HostTensor::ints({static_cast<int64_t>(ids.size())}, ids)}};
-  complete_inputs(g, in);
-  return in;
-}
+std::map<std::string, HostTensor> inputs_for(const Graph& g, uint64_t seed) { return test::small_loop_inputs(g, seed); }
 
 double relative_error(const HostTensor& a, const HostTensor& b) {
   double worst = 0, scale = 1e-30;

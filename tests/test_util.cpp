@@ -10,6 +10,9 @@
 #include <fstream>
 #include <stdexcept>
 
+#include "interpreter/model_inputs.h"
+#include "runtime/random.h"
+
 namespace loopvla::test {
 namespace fs = std::filesystem;
 
@@ -57,6 +60,17 @@ CommandResult run_command(const std::string& command_line) {
   const int status = ::pclose(pipe);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return result;
+}
+
+std::map<std::string, HostTensor> small_loop_inputs(const Graph& g, uint64_t seed) {
+  SplitMix64 rng(seed);
+  std::vector<int64_t> ids;
+  for (int i = 0; i < 48; ++i) ids.push_back(static_cast<int64_t>(rng.next() % 1000));
+  ids.insert(ids.end(), 8, 1022);  // action placeholders (vocab - 2)
+  ids.insert(ids.end(), 3, 1023);  // sufficiency placeholders (vocab - 1)
+  std::map<std::string, HostTensor> in = {{"input_ids", HostTensor::ints({static_cast<int64_t>(ids.size())}, ids)}};
+  complete_inputs(g, in);
+  return in;
 }
 
 }  // namespace loopvla::test

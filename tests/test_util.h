@@ -2,8 +2,12 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
+
+#include "graph/ir.h"
+#include "runtime/host_tensor.h"
 
 namespace loopvla::test {
 
@@ -35,5 +39,9 @@ struct CommandResult {
 CommandResult run_cli(const std::string& arguments);
 // Runs a shell command line.
 CommandResult run_command(const std::string& command);
+
+// Inputs for a `small` synth loop model (vocab 1024): 48 seeded prompt tokens, the 8 action and 3
+// sufficiency placeholders, the rest completed by complete_inputs.
+std::map<std::string, HostTensor> small_loop_inputs(const Graph& g, uint64_t seed);
 
 }  // namespace loopvla::test

@@ -41,7 +41,7 @@ Stage::Stage(const std::string& path) : path_(path) {
 Interpreter::Traced Stage::run(std::map<std::string, HostTensor> inputs, const RunOptions& options) const {
   if (graph_) {
     complete_inputs(*graph_, inputs);
-    return Interpreter(*graph_).run_traced(inputs, options);
+    return Interpreter(*graph_, options.threads).run_traced(inputs, options);
   }
   const TempDir temp;
   const std::string in = (temp.path / "inputs.safetensors").string(), out = (temp.path / "outputs.safetensors").string();

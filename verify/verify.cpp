@@ -102,6 +102,7 @@ class Verification {
     RunOptions options;
     options.mark_all = o_.mark_all;
     options.recipe = o_.recipe;
+    options.threads = o_.threads;
     if (o_.mark_all && (a.is_runtime() || b.is_runtime())) text_ << "note: a generated runtime has no per-layer marks; --mark all compares outputs only\n";
     const auto ra = a.run(inputs, options);
     const auto rb = b.run(inputs, options);

@@ -1,0 +1,132 @@
+// Threads and precision in the interpreter: outputs bit-identical for 1, 2 and 3 threads (f32,
+// int8 and bf16 loop models); cast_bf16 retypes exactly the decoder-layer linear weights and
+// records the precision; bf16 against f32 on the `small` synth loop model within issue 13's
+// budgets (action cosine >= 0.999 per iteration, |delta s| <= 2e-3), checked through verify's
+// JSON report.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <fstream>
+#include <variant>
+
+#include <nlohmann/json.hpp>
+
+#include "importer/model_loader.h"
+#include "interpreter/interpreter.h"
+#include "interpreter/model_inputs.h"
+#include "pipeline/convert.h"
+#include "pipeline/optimize.h"
+#include "pipeline/synth.h"
+#include "runtime/io/safetensors.h"
+#include "runtime/random.h"
+#include "tests/test_util.h"
+
+namespace loopvla {
+namespace {
+
+struct Models {
+  test::ScratchDir dir;
+  std::string f32, int8, bf16_from_f32, bf16_from_bf16;
+};
+
+std::string convert_small(const test::ScratchDir& dir, DType dtype, const std::string& name) {
+  write_synthetic_checkpoint(synth_preset_config("small", "qwen3"), {dtype, 5}, dir.file(name + ".hf"));
+  ConvertOptions c;
+  c.spec.anchor_layers = 2;
+  c.spec.loop_layers = 3;
+  c.spec.iterations = 6;
+  const std::string out = dir.file(name + ".safetensors");
+  convert_checkpoint(dir.file(name + ".hf"), out, c);
+  return out;
+}
+
+Models& models() {
+  static Models m = [] {
+    Models out;
+    const std::string f32 = convert_small(out.dir, DType::kF32, "f32"), bf16 = convert_small(out.dir, DType::kBF16, "bf16");
+    OptimizeOptions o;
+    out.f32 = out.dir.file("f32.opt.safetensors");
+    optimize_model(f32, out.f32, o);
+    o.precision = "bf16";
+    out.bf16_from_f32 = out.dir.file("f32.bf16.safetensors");
+    optimize_model(f32, out.bf16_from_f32, o);
+    out.bf16_from_bf16 = out.dir.file("bf16.bf16.safetensors");
+    optimize_model(bf16, out.bf16_from_bf16, o);
+    o.precision = "f32";
+    parse_quantize_flag("int8", o.quantize);
+    out.int8 = out.dir.file("f32.int8.safetensors");
+    optimize_model(f32, out.int8, o);
+    return out;
+  }();
+  return m;
+}
+
+std::map<std::string, HostTensor> inputs_for(const Graph& g, uint64_t seed) { return test::small_loop_inputs(g, seed); }
+
+TEST(Precision, InterpreterOutputsDoNotDependOnTheThreadCount) {
+  for (const std::string& path : {models().f32, models().int8, models().bf16_from_f32, models().bf16_from_bf16}) {
+    const Graph g = load_graph(path);
+    RunOptions o;
+    o.recipe = "optimal";  // every iteration runs
+    const auto one = Interpreter(g, 1).run(inputs_for(g, 7), o);
+    for (int threads : {2, 3}) {
+      const auto many = Interpreter(g, threads).run(inputs_for(g, 7), o);
+      ASSERT_EQ(one.size(), many.size());
+      for (const auto& [name, t] : one) {
+        const HostTensor& u = many.at(name);
+        ASSERT_EQ(t.shape, u.shape) << path << " " << name;
+        EXPECT_EQ(std::memcmp(t.f32.data(), u.f32.data(), t.f32.size() * sizeof(float)), 0) << path << " " << name << " threads " << threads;
+        EXPECT_EQ(t.i64, u.i64) << path << " " << name << " threads " << threads;
+      }
+    }
+  }
+}
+
+TEST(Precision, CastBf16RetypesDecoderLinearsOnlyAndIsRecorded) {
+  const Graph f32 = load_graph(models().f32), bf16 = load_graph(models().bf16_from_f32);
+  EXPECT_EQ(f32.attrs().count("precision"), 0u);
+  ASSERT_EQ(bf16.attrs().count("precision"), 1u);
+  EXPECT_EQ(std::get<std::string>(bf16.attrs().at("precision")), "bf16");
+  for (const char* name : {"layers.0.attn.qkv.fused_weight", "layers.2.mlp.gate_up.fused_weight", "model.layers.3.self_attn.o_proj.weight"}) {
+    ASSERT_NE(bf16.find_weight(name), nullptr) << name;
+    EXPECT_EQ(bf16.find_weight(name)->dtype, DType::kBF16) << name;
+    EXPECT_EQ(f32.find_weight(name)->dtype, DType::kF32) << name;
+  }
+  EXPECT_EQ(bf16.find_weight("model.embed_tokens.weight")->dtype, DType::kF32) << "embeddings stay as they are";
+  EXPECT_EQ(bf16.find_weight("heads.action.in_proj.weight")->dtype, DType::kF32) << "heads stay as they are";
+  const SafetensorsFile file(models().bf16_from_f32);
+  const auto config = nlohmann::json::parse(file.metadata().at("loopvla.config"));
+  EXPECT_EQ(config["optimize"]["precision"], "bf16");
+}
+
+// The issue's budget, measured with the commands a user runs (synth small seed 1, default convert,
+// optimize --precision bf16, verify --random-inputs --seed 3 --seq-len 64).
+TEST(Precision, Bf16MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) {
+  const test::ScratchDir dir;
+  const std::string d = dir.file("d"), l = dir.file("l.safetensors"), b = dir.file("b.safetensors"), json = dir.file("report.json");
+  for (const std::string& command : {"synth --preset small --seed 1 -o " + d, "convert " + d + " -o " + l, "optimize " + l + " -o " + b + " --precision bf16"}) {
+    const auto r = test::run_cli(command);
+    ASSERT_EQ(r.exit_code, 0) << command << "\n" << r.output;
+  }
+  const auto r = test::run_cli("verify " + l + " " + b + " --random-inputs --seed 3 --seq-len 64 --json " + json);
+  std::ifstream in(json);
+  ASSERT_TRUE(in.good()) << r.output;
+  const auto report = nlohmann::json::parse(in);
+  int actions = 0, halting = 0;
+  for (const auto& c : report.at("iterations")) {
+    const std::string name = c.at("name");
+    if (name.rfind("actions", 0) == 0) {
+      EXPECT_GE(c.at("cosine").get<double>(), 0.999) << name;
+      ++actions;
+    }
+    if (name.rfind("halting_s", 0) == 0) {
+      EXPECT_LE(c.at("max_abs").get<double>(), 2e-3) << name;
+      ++halting;
+    }
+  }
+  EXPECT_GT(actions, 0) << r.output;
+  EXPECT_EQ(actions, halting);
+}
+
+}  // namespace
+}  // namespace loopvla
