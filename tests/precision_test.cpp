@@ -100,7 +100,8 @@ TEST(Precision, CastBf16RetypesDecoderLinearsOnlyAndIsRecorded) {
 }
 
 // The budget, measured with the commands a user runs (synth small seed 1, default convert,
-// optimize --precision bf16, verify --random-inputs --seed 3 --seq-len 64).
+// optimize --precision bf16, verify --random-inputs --seed 3 --seq-len 64), every iteration run
+// (--recipe optimal; the default adaptive recipe stops after one on this model).
 TEST(Precision, Bf16MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) {
   const test::ScratchDir dir;
   const std::string d = dir.file("d"), l = dir.file("l.safetensors"), b = dir.file("b.safetensors"), json = dir.file("report.json");
@@ -108,7 +109,7 @@ TEST(Precision, Bf16MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) {
     const auto r = test::run_cli(command);
     ASSERT_EQ(r.exit_code, 0) << command << "\n" << r.output;
   }
-  const auto r = test::run_cli("verify " + l + " " + b + " --random-inputs --seed 3 --seq-len 64 --json " + json);
+  const auto r = test::run_cli("verify " + l + " " + b + " --random-inputs --seed 3 --seq-len 64 --recipe optimal --json " + json);
   std::ifstream in(json);
   ASSERT_TRUE(in.good()) << r.output;
   const auto report = nlohmann::json::parse(in);
@@ -124,7 +125,7 @@ TEST(Precision, Bf16MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) {
       ++halting;
     }
   }
-  EXPECT_GT(actions, 0) << r.output;
+  EXPECT_EQ(actions, 8) << r.output;  // convert's default 8 iterations
   EXPECT_EQ(actions, halting);
 }
 
