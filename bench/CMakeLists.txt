@@ -13,3 +13,7 @@ if(LOOPVLA_NATIVE_KERNELS AND LOOPVLA_HAS_MARCH_NATIVE)
   # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them.
   target_compile_options(bench_gemm PRIVATE -march=native $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 endif()
+
+# The loopvla runner of bench/peers.sh (the peers themselves are built or installed by the script).
+add_executable(bench_peer_loopvla peers/loopvla_layer.cpp)
+target_link_libraries(bench_peer_loopvla PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter loopvla_passes)

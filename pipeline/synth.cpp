@@ -65,12 +65,13 @@ ValueScale value_scale(const TensorSpec& spec) {
 
 }  // namespace
 
-ModelConfig synth_preset_config(const std::string& preset, const std::string& arch) {
+ModelConfig synth_preset_config(const std::string& preset, const std::string& arch, int64_t layers) {
   ModelConfig model;
   Architecture architecture = Architecture::kQwen3;
   if (preset == "qwen3-vl-2b") architecture = Architecture::kQwen3VL;
   else if (preset != "tiny" && preset != "small") throw InputError("--preset '" + preset + "' is not one of tiny, small, qwen3-vl-2b");
   if (!arch.empty()) architecture = parse_arch_flag(arch);
+  if (layers < 0) throw InputError("--layers must be at least 1 (0 keeps the preset's count)");
 
   DecoderConfig& c = model.decoder = base_decoder(architecture);
   if (preset == "tiny") {
@@ -83,6 +84,7 @@ ModelConfig synth_preset_config(const std::string& preset, const std::string& ar
     c.hidden_size = 2048; c.num_layers = 28; c.num_heads = 16; c.num_kv_heads = 8; c.head_dim = 128;
     c.intermediate_size = 6144; c.vocab_size = 151936; c.max_positions = 262144;
   }
+  if (layers > 0) c.num_layers = layers;
   c.rms_norm_eps = 1e-6;
   c.rope.theta = preset == "qwen3-vl-2b" ? 5e6 : 1e6;
   c.tie_word_embeddings = architecture != Architecture::kQwen2;

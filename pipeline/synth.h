@@ -12,8 +12,9 @@ namespace loopvla {
 
 // Presets: tiny (quick tests), small (realistic proportions), qwen3-vl-2b (the real text decoder
 // shapes of Qwen3-VL-2B-Instruct). `arch` overrides the preset's architecture when given:
-// qwen3 | qwen2 | llama | qwen3-vl.
-ModelConfig synth_preset_config(const std::string& preset, const std::string& arch = "");
+// qwen3 | qwen2 | llama | qwen3-vl. `layers` > 0 overrides the preset's decoder layer count (every
+// other shape stays the preset's: one Qwen3-VL-2B layer for benchmarks); 0 keeps it.
+ModelConfig synth_preset_config(const std::string& preset, const std::string& arch = "", int64_t layers = 0);
 
 struct SynthOptions {
   DType dtype = DType::kBF16;  // BF16, F16 or F32

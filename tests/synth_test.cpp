@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 
 #include "importer/checkpoint.h"
@@ -56,6 +57,32 @@ TEST(Synth, EveryArchitectureAndDtypeOpens) {
 TEST(Synth, BadPresetAndArchAreErrors) {
   EXPECT_THROW(synth_preset_config("huge"), InputError);
   EXPECT_THROW(synth_preset_config("tiny", "gpt2"), InputError);
+  EXPECT_THROW(synth_preset_config("tiny", "", -1), InputError);
+}
+
+TEST(Synth, LayersOverridesOnlyTheLayerCount) {
+  const ModelConfig full = synth_preset_config("qwen3-vl-2b");
+  ModelConfig one = synth_preset_config("qwen3-vl-2b", "", 1);
+  EXPECT_EQ(one.decoder.num_layers, 1);
+  one.decoder.num_layers = full.decoder.num_layers;
+  EXPECT_EQ(to_hf_config(one), to_hf_config(full));
+  EXPECT_EQ(synth_preset_config("tiny", "", 0).decoder.num_layers, 4);
+
+  test::ScratchDir dir;
+  write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3", 2), {DType::kBF16, 3}, dir.file("two"));
+  write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3"), {DType::kBF16, 3}, dir.file("four"));
+  const DecoderCheckpoint two = open_hf_checkpoint(dir.file("two"));
+  const DecoderCheckpoint four = open_hf_checkpoint(dir.file("four"));
+  EXPECT_EQ(two.config.decoder.num_layers, 2);
+  // Embedding and final norm, then the same tensors per layer (tied: no lm_head).
+  ASSERT_EQ((four.weights.size() - 2) % 4, 0u);
+  EXPECT_EQ(two.weights.size(), 2 + 2 * (four.weights.size() - 2) / 4);
+  // Values depend only on (seed, name): the layers both have are the same bytes.
+  for (const char* name : {"model.layers.1.mlp.down_proj.weight", "model.embed_tokens.weight"}) {
+    const auto a = two.weight(name).bytes(), b = four.weight(name).bytes();
+    EXPECT_TRUE(std::equal(a.begin(), a.end(), b.begin(), b.end())) << name;
+  }
+  EXPECT_THROW(two.weight("model.layers.2.mlp.down_proj.weight"), InputError);
 }
 
 }  // namespace
