@@ -107,6 +107,7 @@ log "inputs and the ONNX graph"
 # ---- the runs --------------------------------------------------------------------------------
 results="$work/results.jsonl"
 : > "$results"
+rm -f "$work"/out_*.f32 "$work"/err_*.log
 skipped() { case " ${SKIP:-} " in *" $1 "*|*" $1@$2 "*) return 0 ;; esac; return 1; }
 # record RUNNER S COMMAND...: runs it and appends its JSON line, tagged with the runner and S, to
 # the results (a failure is recorded as the last line of its stderr).

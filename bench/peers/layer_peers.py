@@ -203,7 +203,10 @@ def prepare(model_dir, work, seqs):
         cos.tofile(os.path.join(work, f"cos_{s}.f32"))
         sin.tofile(os.path.join(work, f"sin_{s}.f32"))
         causal_mask(s).tofile(os.path.join(work, f"mask_{s}.f32"))
-    onnx_graph(c, load_layer(model_dir), os.path.join(work, "layer.onnx"))
+    onnx_path = os.path.join(work, "layer.onnx")
+    sources = [os.path.join(model_dir, "model.safetensors"), os.path.abspath(__file__)]
+    if not os.path.exists(onnx_path) or any(os.path.getmtime(f) > os.path.getmtime(onnx_path) for f in sources):
+        onnx_graph(c, load_layer(model_dir), onnx_path)
     json.dump(c, open(os.path.join(work, "config.json"), "w"))
 
 
@@ -315,6 +318,16 @@ def table(results_path, work):
             rss = r.get("rss_mb")
             print(f"{s:>5} {name:<16} {ms:>10.2f} {gflops:>8.1f} {vs_ort:>10} {vs_tbf:>13} {r.get('threads', '-'):>7} "
                   f"{(f'{rss:.0f}' if rss else '-'):>11} {cos_s:>15} {diff_s:>10}")
+        # Issue 13's targets, as speed ratios of this run (oneDNN: its GEMMs against our whole layer).
+        targets = [("loopvla-f32", "ort-f32", 1.25), ("loopvla-bf16", "torch-bf16", 2.0),
+                   ("loopvla-bf16", "onednn-bf16", 1.0), ("loopvla-int8", "loopvla-bf16", 1.3)]
+        shown = []
+        for ours, peer, want in targets:
+            a, b = by.get((ours, s), {}).get("ms"), by.get((peer, s), {}).get("ms")
+            if a and b:
+                shown.append(f"{ours} vs {peer} {b / a:.2f}x (target >= {want}x)")
+        if shown:
+            print("      targets: " + "; ".join(shown))
         print()
 
 
