@@ -105,6 +105,15 @@ CodegenReport generate_project(const Graph& graph, const std::string& dir, const
   if (report.max_seq_len > graph.seq_bound()) {
     throw InputError("--max-seq-len " + std::to_string(report.max_seq_len) + " is above the graph's bound " + std::to_string(graph.seq_bound()));
   }
+  // Generated runtimes compute in f32 so far; emitting one for a bf16 graph would silently break
+  // the bit-identity with the interpreter, which honours the precision.
+  if (const auto precision = graph.attrs().find("precision"); precision != graph.attrs().end()) {
+    const auto* name = std::get_if<std::string>(&precision->second);
+    if (name == nullptr || *name != "f32") {
+      throw InputError("codegen: the graph's precision is " + (name ? *name : std::string("not a string")) +
+                       ", and generated runtimes compute f32 only so far (optimize with --precision f32)");
+    }
+  }
   if (fs::exists(dir) && !fs::is_empty(dir) && !is_generated_project(dir)) {
     throw InputError(dir + " exists and is not a generated project; refusing to replace it");
   }

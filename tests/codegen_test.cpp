@@ -176,6 +176,11 @@ TEST(Codegen, CodegenRefusesBadRequestsAndLeavesNothingBehind) {
   const auto bound = run_cli("codegen " + work("bundled-opt.safetensors") + " -o " + dir.file("rt") + " --max-seq-len 5000");
   EXPECT_EQ(bound.exit_code, 2);
   EXPECT_NE(bound.output.find("above the graph's bound 1024"), std::string::npos) << bound.output;
+  // A bf16 graph is refused until generated runtimes compute bf16 too (the interpreter does).
+  ASSERT_EQ(run_cli("optimize " + work("bundled-loop.safetensors") + " -o " + dir.file("bf16.safetensors") + " --precision bf16").exit_code, 0);
+  const auto bf16 = run_cli("codegen " + dir.file("bf16.safetensors") + " -o " + dir.file("rt"));
+  EXPECT_EQ(bf16.exit_code, 2);
+  EXPECT_NE(bf16.output.find("precision is bf16"), std::string::npos) << bf16.output;
   const auto missing = run_cli("codegen " + dir.file("nothing.safetensors") + " -o " + dir.file("rt"));
   EXPECT_EQ(missing.exit_code, 2);
   for (const auto& entry : fs::directory_iterator(dir.path())) EXPECT_EQ(entry.path().filename().string().find("rt"), std::string::npos) << entry.path();
