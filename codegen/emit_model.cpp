@@ -9,6 +9,7 @@
 
 #include "codegen/dimension_names.h"
 #include "codegen/source_text.h"
+#include "graph/rewrite.h"
 #include "interpreter/kernel_params.h"
 #include "passes/memory_plan.h"
 #include "runtime/error.h"
@@ -27,7 +28,7 @@ std::string wrap_comment(const std::string& text, const std::string& prefix);
 class ModelEmitter {
  public:
   ModelEmitter(const Graph& g, const WeightsLayout& layout, const std::map<ValueId, ConstantUse>& uses, const EmitOptions& options)
-      : g_(g), layout_(layout), uses_(uses), options_(options), plan_(plan_memory(g, options.max_seq_len)), dims_(g) {
+      : g_(g), layout_(layout), uses_(uses), options_(options), plan_(plan_memory(g, options.max_seq_len)), dims_(g), users_(g) {
     for (const PlannedBuffer& b : plan_.buffers) offset_[b.value] = b.offset;
     find_loop(g.top());
     find_sliced(g.top());
@@ -341,18 +342,15 @@ class ModelEmitter {
     declare_view(id, offset_into(x(n.operands[0]), row, count(id)), c);
   }
 
-  // The residual sum and, when its companion fused_norm is used, the normalized rows in one pass.
+  // The residual sum and, when its fused_norm (the op's second result, a node reading it) is used,
+  // the normalized rows in one pass.
   void emit_add_rms_norm(ValueId id, Code& c) {
     const Node& n = g_.node(id);
     const auto& op = n.operands;
     ValueId companion = kNoValue;
-    std::function<void(const std::vector<ValueId>&)> find = [&](const std::vector<ValueId>& block) {
-      for (ValueId other : block) {
-        if (g_.node(other).kind == OpKind::kFusedNorm && g_.node(other).operands[0] == id) companion = other;
-        if (g_.node(other).region) find(g_.node(other).region->nodes);
-      }
-    };
-    find(g_.top());
+    for (ValueId user : users_.of(id)) {
+      if (user != kNoValue && g_.node(user).kind == OpKind::kFusedNorm) companion = user;
+    }
     const std::string sum = declare(id, c);
     if (companion == kNoValue) return c.line("k::add(" + x(op[0]) + ", " + x(op[1]) + ", " + sum + ", " + count(id) + ");");
     const std::string norm = declare(companion, c);
@@ -557,6 +555,7 @@ class ModelEmitter {
   EmitOptions options_;
   MemoryPlan plan_;
   DimensionNames dims_;
+  Users users_;  // who reads each value (an add_rms_norm's fused_norm, for one)
   std::map<ValueId, int64_t> offset_;
   std::map<ValueId, std::string> expr_, plain_, linear_, input_field_;
   std::map<ValueId, bool> scalar_;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "runtime/error.h"
 #include "runtime/positions.h"
 
 namespace loopvla {
@@ -15,15 +16,22 @@ const Node* find_input(const Graph& g, const std::string& name) {
   return nullptr;
 }
 
+// A graph attribute from the model file, which may be anything: an integer or a named error.
+int64_t graph_int_attr(const Graph& g, const std::string& key, int64_t fallback) {
+  const auto it = g.attrs().find(key);
+  if (it == g.attrs().end()) return fallback;
+  const auto* value = std::get_if<int64_t>(&it->second);
+  if (value == nullptr) throw InputError("graph attribute '" + key + "' must be an integer");
+  return *value;
+}
+
 }  // namespace
 
 void complete_inputs(const Graph& graph, std::map<std::string, HostTensor>& inputs) {
   const Node* positions = find_input(graph, "position_ids");
   if (positions == nullptr || inputs.count("position_ids")) return;
-  const auto token_attr = graph.attrs().find("image_token_id");
-  const int64_t image_token = token_attr == graph.attrs().end() ? -1 : std::get<int64_t>(token_attr->second);
-  const auto merge_attr = graph.attrs().find("spatial_merge_size");
-  const int64_t merge = merge_attr == graph.attrs().end() ? 2 : std::max<int64_t>(1, std::get<int64_t>(merge_attr->second));
+  const int64_t image_token = graph_int_attr(graph, "image_token_id", -1);
+  const int64_t merge = std::max<int64_t>(1, graph_int_attr(graph, "spatial_merge_size", 2));
   HostTensor ids = position_ids_for(inputs, static_cast<int64_t>(positions->type.dims.size()), image_token, merge);
   inputs["position_ids"] = std::move(ids);
 }

@@ -135,7 +135,10 @@ void fuse_qkv(Graph& g) {
       replace_all_uses(g, old, slice);
       inserted.push_back(slice);
     }
-    insert_before(*block, m.q, inserted);
+    // Before the first of the three in block order (any of their users may sit between them); their
+    // shared input is defined before all of them.
+    const ValueId first = *std::find_if(block->begin(), block->end(), [&](ValueId id) { return id == m.q || id == m.k || id == m.v; });
+    insert_before(*block, first, inserted);
     const QkvProjections fused_away = m;  // clang 14 cannot capture structured bindings
     std::erase_if(*block, [&](ValueId id) { return id == fused_away.q || id == fused_away.k || id == fused_away.v; });
   }

@@ -1,12 +1,19 @@
 #include "runtime/thread_pool.h"
 
+#include <sched.h>
+
+#include <string>
+#include <system_error>
 #include <type_traits>
+
+#include "runtime/error.h"
 
 namespace loopvla {
 namespace {
-// About 10-50 us of spinning before sleeping: long enough to catch back-to-back kernels of a layer,
-// short enough not to matter when the machine is oversubscribed.
-constexpr int kSpinIterations = 20000;
+// Spinning before sleeping on the futex: long enough to catch back-to-back kernels of a layer,
+// short enough not to matter when the machine is oversubscribed (a pause is 10-140 cycles depending
+// on the core, so this is roughly 10-100 us).
+constexpr int kSpinIterations = 2000;
 
 inline void cpu_relax() {
 #if defined(__x86_64__) || defined(__i386__)
@@ -17,21 +24,34 @@ inline void cpu_relax() {
 }
 }  // namespace
 
+// The CPUs this process may run on (its affinity mask, which a cpuset or taskset narrows), not
+// every core of the machine: more threads than that would only wait for each other.
 int ThreadPool::default_threads() {
+  cpu_set_t allowed;
+  if (sched_getaffinity(0, sizeof allowed, &allowed) == 0 && CPU_COUNT(&allowed) > 0) return CPU_COUNT(&allowed);
   const unsigned n = std::thread::hardware_concurrency();
   return n == 0 ? 1 : static_cast<int>(n);
 }
 
 ThreadPool::ThreadPool(int threads) : threads_(threads < 1 ? 1 : threads) {
+  if (threads_ > kMaxThreads) throw InputError("--threads " + std::to_string(threads_) + " is above " + std::to_string(kMaxThreads));
   workers_.reserve(static_cast<size_t>(threads_ - 1));
-  for (int t = 1; t < threads_; ++t) workers_.emplace_back([this, t] { worker(t); });
+  try {
+    for (int t = 1; t < threads_; ++t) workers_.emplace_back([this, t] { worker(t); });
+  } catch (const std::system_error& e) {  // the system would not start them all
+    stop_workers();
+    throw InputError("cannot start " + std::to_string(threads_) + " threads: " + e.what());
+  }
 }
 
-ThreadPool::~ThreadPool() {
+ThreadPool::~ThreadPool() { stop_workers(); }
+
+void ThreadPool::stop_workers() {
   stop_ = true;
   generation_.fetch_add(1, std::memory_order_release);
   generation_.notify_all();
   for (auto& w : workers_) w.join();
+  workers_.clear();
 }
 
 void ThreadPool::run_chunk(int t) const {

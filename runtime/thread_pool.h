@@ -30,6 +30,8 @@ class ThreadPool {
 
   // The online cores (std::thread::hardware_concurrency, at least 1): the default thread count.
   static int default_threads();
+  // More threads than this is a mistake in a flag, not a machine (InputError at construction).
+  static constexpr int kMaxThreads = 1024;
 
   // The chunk of [0, count) that thread t of `threads` runs: [count*t/threads, count*(t+1)/threads).
   static int64_t chunk_begin(int64_t count, int t, int threads) { return count * t / threads; }
@@ -46,6 +48,7 @@ class ThreadPool {
   using Trampoline = void (*)(const void* ctx, int64_t begin, int64_t end, int t);
   void run(int64_t count, Trampoline fn, const void* ctx);
   void worker(int t);
+  void stop_workers();
   void run_chunk(int t) const;
 
   int threads_;

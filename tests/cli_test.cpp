@@ -85,6 +85,13 @@ TEST(Cli, MalformedModelConfigIsANamedError) {
   }
 }
 
+TEST(Cli, AbsurdThreadCountIsANamedError) {
+  const auto r = run_cli("run " + test::data_path("hf-tiny/qwen3") + " --tokens 1,2,3 -o /tmp/loopvla-never-written.safetensors --threads 5000");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--threads 5000 is above 1024"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists("/tmp/loopvla-never-written.safetensors"));
+}
+
 TEST(Cli, HelpExitsZero) { EXPECT_EQ(run_cli("--help").exit_code, 0); }
 
 }  // namespace

@@ -12,7 +12,11 @@
 #include <cstdint>
 #include <cstring>
 
+// An unnamed namespace: this header is included by ISA-specific and portable files alike, and
+// each must keep its own copy (an inline function with external linkage could be merged across
+// them by the linker, letting AVX-512 code leak into the portable path).
 namespace loopvla::kernels::bf16 {
+namespace {
 
 inline float from_bits(uint32_t u) {
   float x;
@@ -48,4 +52,5 @@ inline float dot2(float acc, uint32_t a, uint32_t b) {
   return flush_denormal(std::fma(a_lo, b_lo, acc));
 }
 
+}  // namespace
 }  // namespace loopvla::kernels::bf16
