@@ -14,11 +14,9 @@ loopvla="$build/cli/loopvla"
 model="$data/qwen3-vl-2b-bf16"
 out="$data/qwen3-vl-2b-3x8.safetensors"
 runs="${RUNS:-5}"
-if [ ! -f "$model/config.json" ]; then
-  "$loopvla" synth --preset qwen3-vl-2b --dtype bf16 --seed 1 -o "$model" > /dev/null
-fi
 
 source "$root/bench/lib.sh"
+ensure_2b_checkpoint "$loopvla" "$model"
 
 cat "$model/model.safetensors" > /dev/null
 cat_t=(); conv_t=(); dd_t=(); peaks=()

@@ -11,14 +11,10 @@ loopvla="$build/cli/loopvla"
 model="$data/qwen3-vl-2b-bf16"
 runs="${RUNS:-5}"
 
-if [ ! -f "$model/config.json" ]; then
-  echo "generating $model (once)"
-  "$loopvla" synth --preset qwen3-vl-2b --dtype bf16 --seed 1 -o "$model" > /dev/null
-fi
+source "$root/bench/lib.sh"
+ensure_2b_checkpoint "$loopvla" "$model"
 file="$model/model.safetensors"
 bytes=$(stat -c %s "$file")
-
-source "$root/bench/lib.sh"
 
 cat "$file" > /dev/null  # warm the cache
 cat_times=(); inspect_times=(); peaks=()

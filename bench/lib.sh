@@ -18,3 +18,14 @@ measure() {
 }
 
 median() { sort -g | awk '{a[NR]=$1} END {print a[int((NR+1)/2)]}'; }
+
+# Writes the qwen3-vl-2b synth checkpoint (BF16, seed 1) into DIR unless it is there already.
+#   ensure_2b_checkpoint LOOPVLA DIR [extra synth flags, e.g. --layers 8]
+ensure_2b_checkpoint() {
+  local loopvla="$1" dir="$2"
+  shift 2
+  if [ ! -f "$dir/config.json" ]; then
+    echo "generating $dir (once)" >&2
+    "$loopvla" synth --preset qwen3-vl-2b --dtype bf16 --seed 1 "$@" -o "$dir" > /dev/null
+  fi
+}

@@ -12,6 +12,7 @@
 #include "passes/passes.h"
 #include "runtime/error.h"
 #include "runtime/random.h"
+#include "tests/test_util.h"
 
 namespace loopvla {
 namespace {
@@ -36,14 +37,6 @@ HostTensor input_rows(int64_t rows, int64_t cols) {
   return HostTensor::floats({rows, cols}, v);
 }
 
-double relative_error(const HostTensor& a, const HostTensor& b) {
-  double worst = 0, scale = 1e-30;
-  for (size_t i = 0; i < a.f32.size(); ++i) {
-    worst = std::max(worst, static_cast<double>(std::abs(a.f32[i] - b.f32[i])));
-    scale = std::max(scale, static_cast<double>(std::abs(a.f32[i])));
-  }
-  return worst / scale;
-}
 
 HostTensor run(const Graph& g, const std::map<std::string, HostTensor>& inputs) { return Interpreter(g).run(inputs, {}).at("y"); }
 
@@ -88,7 +81,7 @@ TEST(FuseQkv, ProjectionsOfOneAttentionBecomeOneLinearAndSlices) {
     }
   }
   EXPECT_EQ(slices, (std::vector<std::pair<int64_t, int64_t>>{{0, 8}, {8, 4}, {12, 4}}));
-  EXPECT_LE(relative_error(before, run(g, attention_inputs())), 1e-6);
+  EXPECT_LE(test::max_relative_error(before, run(g, attention_inputs())), 1e-6);
 }
 
 TEST(FuseQkv, RefusesProjectionsThatCannotStack) {
@@ -144,7 +137,7 @@ TEST(FuseGateUp, SwigluBecomesOneFusedProjection) {
     EXPECT_EQ(g.node(n.operands[2]).type.dims, (std::vector<int64_t>{12}));
     EXPECT_EQ(n.type.dims, (std::vector<int64_t>{kSeqDim, 6}));
   }
-  EXPECT_LE(relative_error(before, run(g, attention_inputs())), 1e-6);
+  EXPECT_LE(test::max_relative_error(before, run(g, attention_inputs())), 1e-6);
 }
 
 TEST(FuseGateUp, RefusesWhatIsNotAPrivateSwiglu) {

@@ -56,24 +56,7 @@ Models& models() {
 
 std::map<std::string, HostTensor> inputs_for(const Graph& g, uint64_t seed) { return test::small_loop_inputs(g, seed); }
 
-double relative_error(const HostTensor& a, const HostTensor& b) {
-  double worst = 0, scale = 1e-30;
-  for (size_t i = 0; i < a.f32.size(); ++i) {
-    worst = std::max(worst, static_cast<double>(std::abs(a.f32[i] - b.f32[i])));
-    scale = std::max(scale, static_cast<double>(std::abs(a.f32[i])));
-  }
-  return worst / scale;
-}
 
-double cosine(const HostTensor& a, const HostTensor& b) {
-  double dot = 0, na = 0, nb = 0;
-  for (size_t i = 0; i < a.f32.size(); ++i) {
-    dot += static_cast<double>(a.f32[i]) * b.f32[i];
-    na += static_cast<double>(a.f32[i]) * a.f32[i];
-    nb += static_cast<double>(b.f32[i]) * b.f32[i];
-  }
-  return dot / std::sqrt(na * nb);
-}
 
 TEST(Optimize, FusionKeepsEveryRecipesOutputsWithin1e6) {
   const Graph plain = load_graph(models().plain), fused = load_graph(models().fused);
@@ -97,7 +80,7 @@ TEST(Optimize, FusionKeepsEveryRecipesOutputsWithin1e6) {
     const auto a = Interpreter(plain).run(inputs_for(plain, 1), o);
     const auto b = Interpreter(fused).run(inputs_for(fused, 1), o);
     for (const char* out : {"actions", "halting_s", "halting_p", "remaining", "action", "hidden_states"}) {
-      EXPECT_LE(relative_error(a.at(out), b.at(out)), 1e-6) << recipe << " " << out;
+      EXPECT_LE(test::max_relative_error(a.at(out), b.at(out)), 1e-6) << recipe << " " << out;
     }
     EXPECT_EQ(a.at("selected_iteration").i64, b.at("selected_iteration").i64) << recipe;
     EXPECT_EQ(a.at("iterations_run").i64, b.at("iterations_run").i64) << recipe;
@@ -118,8 +101,8 @@ TEST(Optimize, QuantizedModelsStayWithinTheirMeasuredBudgets) {
     const auto ref = Interpreter(plain).run(inputs_for(plain, seed), o);
     const auto q8 = Interpreter(int8).run(inputs_for(int8, seed), o);
     const auto q4 = Interpreter(int4).run(inputs_for(int4, seed), o);
-    worst8 = std::min(worst8, cosine(ref.at("action"), q8.at("action")));
-    worst4 = std::min(worst4, cosine(ref.at("action"), q4.at("action")));
+    worst8 = std::min(worst8, test::cosine(ref.at("action"), q8.at("action")));
+    worst4 = std::min(worst4, test::cosine(ref.at("action"), q4.at("action")));
     // The same selected iteration wherever the float model's two largest p differ by > 1e-3.
     std::vector<float> p = ref.at("halting_p").f32;
     std::sort(p.rbegin(), p.rend());
@@ -365,7 +348,7 @@ TEST(CalibratedInt8, MeetsTheActionCosineBudget) {
   for (uint64_t seed = 1; seed <= 4; ++seed) {
     const auto ref = Interpreter(plain).run(inputs_for(plain, seed), run);
     const auto q8 = Interpreter(int8).run(inputs_for(int8, seed), run);
-    worst = std::min(worst, cosine(ref.at("action"), q8.at("action")));
+    worst = std::min(worst, test::cosine(ref.at("action"), q8.at("action")));
     std::vector<float> p = ref.at("halting_p").f32;
     std::sort(p.rbegin(), p.rend());
     if (p.size() < 2 || p[0] - p[1] > 1e-3f) {

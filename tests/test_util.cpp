@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -71,6 +72,25 @@ std::map<std::string, HostTensor> small_loop_inputs(const Graph& g, uint64_t see
   std::map<std::string, HostTensor> in = {{"input_ids", HostTensor::ints({static_cast<int64_t>(ids.size())}, ids)}};
   complete_inputs(g, in);
   return in;
+}
+
+double max_relative_error(const HostTensor& a, const HostTensor& b) {
+  double worst = 0, scale = 1e-30;
+  for (size_t i = 0; i < a.f32.size(); ++i) {
+    worst = std::max(worst, static_cast<double>(std::abs(a.f32[i] - b.f32[i])));
+    scale = std::max(scale, static_cast<double>(std::abs(a.f32[i])));
+  }
+  return worst / scale;
+}
+
+double cosine(const HostTensor& a, const HostTensor& b) {
+  double dot = 0, na = 0, nb = 0;
+  for (size_t i = 0; i < a.f32.size(); ++i) {
+    dot += static_cast<double>(a.f32[i]) * b.f32[i];
+    na += static_cast<double>(a.f32[i]) * a.f32[i];
+    nb += static_cast<double>(b.f32[i]) * b.f32[i];
+  }
+  return dot / std::sqrt(na * nb);
 }
 
 }  // namespace loopvla::test

@@ -44,4 +44,9 @@ CommandResult run_command(const std::string& command);
 // sufficiency placeholders, the rest completed by complete_inputs.
 std::map<std::string, HostTensor> small_loop_inputs(const Graph& g, uint64_t seed);
 
+// max |a - b| over max |a| (f32 tensors of equal size): one number for "within 1e-6 of a".
+double max_relative_error(const HostTensor& a, const HostTensor& b);
+// Cosine similarity of two f32 tensors of equal size, in double.
+double cosine(const HostTensor& a, const HostTensor& b);
+
 }  // namespace loopvla::test
