@@ -31,7 +31,7 @@ Command add_verify(CLI::App& app) {
   sub->add_flag("--fail-fast", o.fail_fast, "stop at the first divergent layer");
   sub->add_option("--json", args->json, "write the report as JSON");
   sub->add_option("--plot", o.plot_dir, "write PNG charts of the error per layer and per iteration");
-  sub->add_option("--threads", o.threads, "interpreter threads (default: the online cores; results do not depend on it)")->check(CLI::NonNegativeNumber);
+  sub->add_option("--threads", o.threads, "kernel threads of each side, interpreter or generated runtime (default: the CPUs this process may run on; results do not depend on it)")->check(CLI::NonNegativeNumber);
   sub->add_option("--recipe", o.recipe, "halting recipe for both models: fixed:K | optimal | adaptive:THETA");
   return [args] {
     VerifyOptions& opts = args->options;

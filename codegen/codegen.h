@@ -45,8 +45,8 @@ bool is_generated_project(const std::string& dir);
 std::string built_policy_program(const std::string& dir);
 
 // The shell command that runs `program` on an inputs file, writing outputs (and, when not empty,
-// with a recipe), its stdout and stderr going to `log`.
+// with a recipe; when threads > 0, on that many threads), its stdout and stderr going to `log`.
 std::string policy_command(const std::string& program, const std::string& inputs, const std::string& outputs, const std::string& recipe,
-                           const std::string& log);
+                           int threads, const std::string& log);
 
 }  // namespace loopvla::codegen

@@ -52,7 +52,7 @@ class ModelEmitter {
 
   std::string unique(const std::string& raw) {
     static const std::set<std::string> reserved = {
-        "S", "w", "h", "in", "out", "handle", "arena", "scratch", "it", "iterations", "recipe", "k", "bad", "found", "and", "or", "not", "xor",
+        "S", "w", "h", "in", "out", "handle", "arena", "scratch", "ctx", "it", "iterations", "recipe", "k", "bad", "found", "and", "or", "not", "xor",
         "int", "float", "new", "delete", "default", "register", "union", "auto", "char", "const", "for", "if", "do", "while", "case", "switch",
         "return", "class", "struct", "template", "this", "true", "false", "void", "long", "short", "signed", "unsigned", "static", "extern",
         "operator", "public", "private", "protected", "goto", "try", "catch", "throw", "virtual", "volatile", "typename", "inline",
@@ -244,15 +244,18 @@ class ModelEmitter {
       }
       case OpKind::kLinear: {
         const std::string y = declare(id, c);
-        return c.line("k::linear(" + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + linear_weights(op[1]) + ", " + last(id) + ", " +
-                      (op.size() == 3 ? x(op[2]) : "nullptr") + ", " + y + ");");
+        note_context_scratch("k::linear_context_scratch_floats(" + std::to_string(bound_rows(id)) + ", " + std::to_string(width(op[0])) + ", threads)", n);
+        return c.line("k::linear(kFast, " + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + linear_weights(op[1]) + ", " + last(id) + ", " +
+                      (op.size() == 3 ? x(op[2]) : "nullptr") + ", " + y + ", ctx);");
       }
       case OpKind::kGateUpSwiglu: {
         const std::string y = declare(id, c);
         const int64_t f = g_.node(op[1]).type.dims[0] / 2;
-        note_scratch(kernels::gate_up_swiglu_scratch_floats(f));
-        return c.line("k::gate_up_swiglu(" + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + linear_weights(op[1]) + ", " +
-                      dims_.name(f, DimRole::kWidth, part) + ", " + (op.size() == 3 ? x(op[2]) : "nullptr") + ", scratch, " + y + ");");
+        note_context_scratch("k::gate_up_swiglu_context_scratch_floats(" + std::to_string(bound_rows(id)) + ", " + std::to_string(width(op[0])) + ", " +
+                                 std::to_string(f) + ", threads)",
+                             n);
+        return c.line("k::gate_up_swiglu(kFast, " + x(op[0]) + ", " + rows(id) + ", " + last(op[0]) + ", " + linear_weights(op[1]) + ", " +
+                      dims_.name(f, DimRole::kWidth, part) + ", " + (op.size() == 3 ? x(op[2]) : "nullptr") + ", " + y + ", ctx);");
       }
       case OpKind::kAdd: {
         const std::string y = declare(id, c);
@@ -372,6 +375,24 @@ class ModelEmitter {
 
   void note_scratch(int64_t floats) { scratch_floats_ = std::max(scratch_floats_, floats); }
 
+  // A threaded kernel call's scratch at the S bound, as the C++ call that sizes it (the thread
+  // count is known only at open); the first op needing each distinct size names it.
+  void note_context_scratch(const std::string& call, const Node& n) {
+    for (const auto& [known, by] : context_scratch_) {
+      if (known == call) return;
+    }
+    context_scratch_.emplace_back(call, n.name);
+  }
+
+  // Rows of `id` (all but its last dimension) with S at its bound: what a kernel's scratch is sized for.
+  int64_t bound_rows(ValueId id) const {
+    const auto& dims = g_.node(id).type.dims;
+    int64_t rows = 1;
+    for (size_t i = 0; i + 1 < dims.size(); ++i) rows *= dims[i] == kSeqDim ? options_.max_seq_len : dims[i];
+    return rows;
+  }
+  int64_t width(ValueId id) const { return g_.node(id).type.dims.back(); }
+
   void emit_rope(ValueId id, Code& c) {
     const Node& n = g_.node(id);
     const auto& op = n.operands;
@@ -417,11 +438,11 @@ class ModelEmitter {
       mask = "{k::MaskKind::kStructured, " + x(op[3]) + ", " + (attr_int(n, "action_bidirectional") != 0 ? "true" : "false") + "}";
     }
     const int64_t kv_bound = g_.node(op[1]).type.dims[0] == kSeqDim ? options_.max_seq_len : g_.node(op[1]).type.dims[0];
-    note_scratch(kernels::attention_scratch_floats(kv_bound, g_.node(op[0]).type.dims[2]));
+    note_context_scratch("k::attention_context_scratch_floats(" + std::to_string(kv_bound) + ", " + std::to_string(g_.node(op[0]).type.dims[2]) + ", threads)", n);
     const std::string y = declare(id, c);
-    c.line("k::attention(" + x(op[0]) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + dim(op[0], 0) + ", " + dim(op[1], 0) + ", " + dim(op[0], 1) + ", " +
+    c.line("k::attention(kFast, " + x(op[0]) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + dim(op[0], 0) + ", " + dim(op[1], 0) + ", " + dim(op[0], 1) + ", " +
            dim(op[1], 1) + ", " + dim(op[0], 2) + ", " + last(id) + ", " + float_literal(static_cast<float>(attr_float(n, "scale"))) + ",");
-    c.line("             " + mask + ", " + y + ", scratch);");
+    c.line("             " + mask + ", " + y + ", ctx);");
   }
 
   // The loop: the body once in C++, run up to N times; per-iteration outputs stacked as they come;
@@ -546,6 +567,7 @@ class ModelEmitter {
   std::string field_switches() const;
   std::string weights_struct() const;
   std::string bind_weights();
+  std::string context_scratch_function() const;
   std::string summary() const;
   std::string recipe_literal() const;
 
@@ -569,7 +591,7 @@ class ModelEmitter {
   bool in_loop_ = false;
   int64_t scratch_floats_ = 0;
   int64_t decoded_floats_ = 0;
-  int64_t panel_scratch_floats_ = 0;
+  std::vector<std::pair<std::string, std::string>> context_scratch_;  // sizing call, the first op it is for
   ValueId loop_ = kNoValue;
   HaltingRecipe default_recipe_;
 };
@@ -683,8 +705,9 @@ std::string ModelEmitter::weights_struct() const {
     as_f32.dtype = DType::kF32;
     if (use.plain) out << "  const float* " << plain_.at(id) << " = nullptr;  // " << type_to_string(as_f32) << " " << source << (quantized ? " (decoded at open)" : "") << "\n";
     if (use.linear) {
-      out << "  k::LinearWeights " << linear_.at(id) << ";  // " << type_to_string(as_f32) << " " << source
-          << (quantized ? ", " + attr_string(n, "format") + " panels for k::linear" : ", packed for k::linear") << "\n";
+      const std::string how = quantized ? ", " + attr_string(n, "format") + " panels for k::linear" : use.bf16 ? ", bf16 panels for k::linear" : ", packed for k::linear";
+      if (use.bf16) as_f32.dtype = DType::kBF16;
+      out << "  k::LinearWeights " << linear_.at(id) << ";  // " << type_to_string(as_f32) << " " << source << how << "\n";
     }
   }
   out << "};\n";
@@ -693,13 +716,14 @@ std::string ModelEmitter::weights_struct() const {
 
 std::string ModelEmitter::bind_weights() {
   std::ostringstream out;
-  out << "void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, [[maybe_unused]] float* panel_scratch, Weights& w) {\n";
+  out << "void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, Weights& w) {\n";
   for (const auto& [id, use] : uses_) {
     const Node& n = g_.node(id);
     if (n.kind == OpKind::kWeight) {
       const std::string& name = attr_string(n, "name");
       if (use.plain) out << "  w." << plain_.at(id) << " = floats_at(payload, " << layout_.find(name, Layout::kFloats).offset << ");\n";
-      if (use.linear) out << "  w." << linear_.at(id) << ".packed = floats_at(payload, " << layout_.find(name, Layout::kLinear).offset << ");\n";
+      if (use.linear && use.bf16) out << "  w." << linear_.at(id) << ".bf16 = bf16_at(payload, " << layout_.find(name, Layout::kBf16Linear).offset << ");\n";
+      if (use.linear && !use.bf16) out << "  w." << linear_.at(id) << ".packed = floats_at(payload, " << layout_.find(name, Layout::kLinear).offset << ");\n";
       continue;
     }
     const std::string& payload_name = attr_string(g_.node(n.operands[0]), "name");
@@ -708,8 +732,7 @@ std::string ModelEmitter::bind_weights() {
       const PackedEntry& codes = layout_.find(payload_name, Layout::kQuantizedCodes);
       out << "  w." << linear_.at(id) << ".quantized = {bytes_at(payload, " << codes.offset << "), floats_at(payload, "
           << layout_.find(scale_name, Layout::kQuantizedScales).offset << "), " << codes.quantized.bits << ", " << codes.quantized.group
-          << ", panel_scratch};  // " << n.name << ": dequantized a block of panels at a time\n";
-      panel_scratch_floats_ = std::max(panel_scratch_floats_, kernels::quantized_panel_scratch_floats(codes.quantized.cols));
+          << ", nullptr};  // " << n.name << ": dequantized a block of panels at a time, into the context's scratch\n";
     }
     if (!use.plain) continue;
     const int64_t rows = n.type.dims[0], cols = n.type.dims[1];
@@ -731,6 +754,20 @@ std::string ModelEmitter::bind_weights() {
   }
   out << "}\n";
   return out.str();
+}
+
+// The threaded kernels' scratch for a pool of `threads`: the largest *_context_scratch_floats of
+// the forward pass's calls at the S bound, asked of the runtime's own sizing functions so that
+// the code and the kernels it is compiled with agree.
+std::string ModelEmitter::context_scratch_function() const {
+  std::ostringstream f;
+  f << "// The threaded kernels' scratch at S = kMaxSeq for a pool of `threads` (policy_open sizes it once).\n"
+    << "int64_t context_scratch_floats([[maybe_unused]] int threads) {\n";
+  if (context_scratch_.empty()) return f.str() + "  return 0;\n}\n";
+  f << "  return std::max<int64_t>({\n";
+  for (const auto& [call, op] : context_scratch_) f << "      " << call << ",  // " << op << "\n";
+  f << "  });\n}\n";
+  return f.str();
 }
 
 // The inputs' and outputs' names, dtypes and shapes, for the C API's tensor-spec queries.
@@ -764,9 +801,9 @@ std::string ModelEmitter::model_info() const {
   std::snprintf(hash, sizeof hash, "0x%016llxull", static_cast<unsigned long long>(layout_.hash));
   m << "    .layout_hash = " << hash << ",  // of the packed weights' table bind_weights reads\n"
     << "    .arena_bytes = " << plan_.arena_bytes << ",  // the memory plan at S = kMaxSeq\n"
-    << "    .scratch_floats = " << scratch_floats_ << ",\n"
+    << "    .scratch_floats = " << scratch_floats_ << ",  // single-threaded kernels\n"
+    << "    .context_scratch_floats = context_scratch_floats,  // threaded kernels, for the pool made at open\n"
     << "    .decoded_floats = " << decoded_floats_ << ",  // quantized weights read as floats, decoded at open\n"
-    << "    .panel_scratch_floats = " << panel_scratch_floats_ << ",  // quantized linears' dequantized panels\n"
     << "    .inputs = kInputs,\n"
     << "    .outputs = kOutputs,\n"
     << "};\n";
@@ -801,9 +838,10 @@ std::string ModelEmitter::model_source(const std::string& forward) {
        "// offsets come from the memory plan; the loop below is the IR's loop, its break the halting rule\n"
        "// (runtime/halting.h). The C API around it is runtime/policy_api.cpp. Outputs are bit-identical to\n"
        "// `loopvla run` on the same model file.\n";
-  m << "#include <cstring>\n#include <iterator>\n#include <memory>\n#include <vector>\n\n"
+  m << "#include <algorithm>\n#include <cstring>\n#include <iterator>\n#include <memory>\n#include <vector>\n\n"
        "#include \"policy.h\"\n#include \"runtime/kernels.h\"\n#include \"runtime/policy_model.h\"\n\n";
-  m << "namespace loopvla::policy {\nnamespace {\n\nnamespace k = kernels;\n\n";
+  m << "namespace loopvla::policy {\nnamespace {\n\nnamespace k = kernels;\n"
+       "[[maybe_unused]] constexpr k::Mode kFast = k::Mode::kFast;  // generated code never runs the reference kernels\n\n";
   m << "constexpr int64_t kMaxSeq = " << options_.max_seq_len << ";  // S bound\n";
   m << "constexpr int64_t kIterations = " << loop_bound() << ";  // N: the loop's bound\n";
   m << dims_.declarations() << "\n";
@@ -812,19 +850,23 @@ std::string ModelEmitter::model_source(const std::string& forward) {
   m << weights_struct() << "\n";
   m << "const float* floats_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const float*>(payload + offset); }\n"
        "[[maybe_unused]] const uint8_t* bytes_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const uint8_t*>(payload + offset); }\n"
+       "[[maybe_unused]] const uint16_t* bf16_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const uint16_t*>(payload + offset); }\n"
        "float* f32(std::byte* arena, int64_t offset) { return reinterpret_cast<float*>(arena + offset); }\n"
        "[[maybe_unused]] int64_t* i64(std::byte* arena, int64_t offset) { return reinterpret_cast<int64_t*>(arena + offset); }\n\n";
   m << bind << "\n";
-  m << "// An open model: the runtime's buffers (policy_handle) and this model's weights in the mapped file.\n"
+  m << context_scratch_function() << "\n";
+  m << "// An open model: the runtime's buffers and thread pool (policy_handle) and this model's weights in\n"
+       "// the mapped file.\n"
        "struct Model final : policy_handle {\n"
-       "  explicit Model(const char* weights_path) : policy_handle(weights_path, kModel) {\n"
-       "    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);\n  }\n  Weights w;\n};\n\n";
+       "  Model(const char* weights_path, int threads) : policy_handle(weights_path, threads, kModel) { bind_weights(file.payload(), decoded.data(), w); }\n"
+       "  Weights w;\n};\n\n";
   m << "}  // namespace\n\n";
   m << model_info() << "\n";
-  m << "std::unique_ptr<policy_handle> open_model(const char* weights_path) { return std::make_unique<Model>(weights_path); }\n\n";
+  m << "std::unique_ptr<policy_handle> open_model(const char* weights_path, int threads) { return std::make_unique<Model>(weights_path, threads); }\n\n";
   m << "int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] const HaltingRecipe& recipe, policy_outputs& out) {\n"
        "  Model& h = static_cast<Model&>(handle);\n  const Weights& w = h.w;\n  const int64_t S = in.seq_len;\n  std::byte* const arena = h.arena;\n"
-       "  [[maybe_unused]] float* const scratch = h.scratch.data();\n";
+       "  [[maybe_unused]] float* const scratch = h.scratch;\n"
+       "  [[maybe_unused]] const k::ExecContext& ctx = h.context;  // the handle's pool and scratch: the threaded kernels\n";
   m << forward << "}\n\n";
   m << field_switches() << "\n}  // namespace loopvla::policy\n";
   return m.str();

@@ -48,7 +48,8 @@ std::string cmake_lists() {
     << "target_compile_options(policy_library PRIVATE ${warnings})\n\n"
     << "# The command-line program: safetensors in, one step, safetensors out.\n"
     << "find_package(nlohmann_json 3 REQUIRED)\n"
-    << "find_package(Threads REQUIRED)  # the safetensors writer's producer lane\n"
+    << "find_package(Threads REQUIRED)  # the kernels' thread pool; the safetensors writer's producer lane\n"
+    << "target_link_libraries(policy_library PUBLIC Threads::Threads)\n"
     << "add_executable(policy ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HOST_SOURCES} ${LOOPVLA_RUNTIME_IO_SOURCES})\n"
     << "target_compile_options(policy PRIVATE ${warnings})\n"
     << "target_link_libraries(policy PRIVATE policy_library nlohmann_json::nlohmann_json Threads::Threads)\n"
@@ -93,9 +94,10 @@ std::string built_policy_program(const std::string& dir) {
 }
 
 std::string policy_command(const std::string& program, const std::string& inputs, const std::string& outputs, const std::string& recipe,
-                           const std::string& log) {
+                           int threads, const std::string& log) {
   std::string command = shell_quote(program) + " --inputs " + shell_quote(inputs) + " -o " + shell_quote(outputs);
   if (!recipe.empty()) command += " --recipe " + shell_quote(recipe);
+  if (threads > 0) command += " --threads " + std::to_string(threads);
   return command + " > " + shell_quote(log) + " 2>&1";
 }
 
@@ -104,15 +106,6 @@ CodegenReport generate_project(const Graph& graph, const std::string& dir, const
   report.max_seq_len = options.max_seq_len > 0 ? options.max_seq_len : std::min(graph.seq_bound(), kDefaultMaxSeqLen);
   if (report.max_seq_len > graph.seq_bound()) {
     throw InputError("--max-seq-len " + std::to_string(report.max_seq_len) + " is above the graph's bound " + std::to_string(graph.seq_bound()));
-  }
-  // Generated runtimes compute in f32 so far; emitting one for a bf16 graph would silently break
-  // the bit-identity with the interpreter, which honours the precision.
-  if (const auto precision = graph.attrs().find("precision"); precision != graph.attrs().end()) {
-    const auto* name = std::get_if<std::string>(&precision->second);
-    if (name == nullptr || *name != "f32") {
-      throw InputError("codegen: the graph's precision is " + (name ? *name : std::string("not a string")) +
-                       ", and generated runtimes compute f32 only so far (optimize with --precision f32)");
-    }
   }
   if (fs::exists(dir) && !fs::is_empty(dir) && !is_generated_project(dir)) {
     throw InputError(dir + " exists and is not a generated project; refusing to replace it");

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <functional>
 #include <stdexcept>
+#include <variant>
 
 #include "runtime/error.h"
 #include "runtime/host_tensor.h"
@@ -18,10 +19,10 @@ namespace {
 
 bool is_constant(const Node& n) { return n.kind == OpKind::kWeight || n.kind == OpKind::kDequantize; }
 
-void note_uses(const Graph& g, const std::vector<ValueId>& block, std::map<ValueId, ConstantUse>& uses) {
+void note_uses(const Graph& g, const std::vector<ValueId>& block, bool bf16, std::map<ValueId, ConstantUse>& uses) {
   for (ValueId id : block) {
     const Node& n = g.node(id);
-    if (n.region) note_uses(g, n.region->nodes, uses);
+    if (n.region) note_uses(g, n.region->nodes, bf16, uses);
     if (n.kind == OpKind::kDequantize) continue;  // its operands are read raw, at open
     for (size_t i = 0; i < n.operands.size(); ++i) {
       const Node& operand = g.node(n.operands[i]);
@@ -30,7 +31,11 @@ void note_uses(const Graph& g, const std::vector<ValueId>& block, std::map<Value
         throw InputError("codegen: '" + n.name + "' multiplies by a computed value; generated runtimes need constant linear weights");
       }
       if (!is_constant(operand)) continue;
-      (weight_operand ? uses[n.operands[i]].linear : uses[n.operands[i]].plain) = true;
+      ConstantUse& use = uses[n.operands[i]];
+      (weight_operand ? use.linear : use.plain) = true;
+      // The interpreter's rule (interpreter/interpreter.cpp, pack_bf16_linear_weights): a BF16
+      // weight constant, not a quantized one.
+      if (weight_operand && bf16 && operand.kind == OpKind::kWeight && operand.type.dtype == DType::kBF16) use.bf16 = true;
     }
   }
 }
@@ -42,6 +47,7 @@ const char* layout_name(Layout l) {
     case Layout::kRaw: return "raw";
     case Layout::kQuantizedCodes: return "quantized-codes";
     case Layout::kQuantizedScales: return "quantized-scales";
+    case Layout::kBf16Linear: return "bf16-linear";
   }
   return "?";
 }
@@ -71,6 +77,13 @@ std::vector<std::byte> entry_bytes(const Graph& g, const PackedEntry& e) {
     std::memcpy(out.data(), bytes.data(), bytes.size());
     return out;
   }
+  if (e.layout == Layout::kBf16Linear) {
+    const std::span<const std::byte> bytes = resident_bytes(ref);
+    std::vector<uint16_t> bits(bytes.size() / sizeof(uint16_t));
+    std::memcpy(bits.data(), bytes.data(), bits.size() * sizeof(uint16_t));  // the mapping may be unaligned
+    kernels::pack_bf16_linear_weights(bits.data(), ref.shape[0], ref.shape[1], reinterpret_cast<uint16_t*>(out.data()));
+    return out;
+  }
   const std::vector<float> plain = weight_floats(ref);
   if (e.layout == Layout::kFloats) {
     std::memcpy(out.data(), plain.data(), plain.size() * sizeof(float));
@@ -82,9 +95,14 @@ std::vector<std::byte> entry_bytes(const Graph& g, const PackedEntry& e) {
 
 }  // namespace
 
+bool computes_bf16(const Graph& graph) {
+  const auto it = graph.attrs().find("precision");
+  return it != graph.attrs().end() && std::holds_alternative<std::string>(it->second) && std::get<std::string>(it->second) == "bf16";
+}
+
 std::map<ValueId, ConstantUse> constant_uses(const Graph& graph) {
   std::map<ValueId, ConstantUse> uses;
-  note_uses(graph, graph.top(), uses);
+  note_uses(graph, graph.top(), computes_bf16(graph), uses);
   return uses;
 }
 
@@ -112,10 +130,13 @@ WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, Constan
   auto add = [&](const std::string& weight, Layout l) {
     const WeightRef* ref = weight_ref(weight);
     if (l != Layout::kRaw && !is_float_dtype(ref->dtype)) throw InputError("codegen: weight @" + weight + " is not a float tensor");
-    if (l == Layout::kLinear && ref->shape.size() != 2) throw InputError("codegen: linear weight @" + weight + " is not 2-D");
-    const int64_t bytes = l == Layout::kRaw ? static_cast<int64_t>(resident_bytes(*ref).size())
+    const bool linear = l == Layout::kLinear || l == Layout::kBf16Linear;
+    if (linear && ref->shape.size() != 2) throw InputError("codegen: linear weight @" + weight + " is not 2-D");
+    if (l == Layout::kBf16Linear && ref->dtype != DType::kBF16) throw std::logic_error("codegen: bf16 linear weight @" + weight + " is not BF16");
+    const int64_t bytes = l == Layout::kRaw      ? static_cast<int64_t>(resident_bytes(*ref).size())
                           : l == Layout::kFloats ? element_count(ref->shape) * 4
-                                                 : kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4;
+                          : l == Layout::kLinear ? kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4
+                                                 : kernels::packed_bf16_linear_elements(ref->shape[0], ref->shape[1]) * 2;
     place({weight, l, ref->shape, 0, bytes});
   };
   // A quantized linear weight stays quantized: its codes and scales in the fast path's panel order.
@@ -136,9 +157,9 @@ WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, Constan
     }
     const std::string& name = attr_string(n, "name");
     if (use.plain) add(name, Layout::kFloats);
-    if (use.linear) add(name, Layout::kLinear);
+    if (use.linear) add(name, use.bf16 ? Layout::kBf16Linear : Layout::kLinear);
   }
-  std::string description = "loopvla packed weights v1\n";
+  std::string description = "loopvla packed weights v" + std::to_string(kPackedWeightsVersion) + "\n";
   for (const PackedEntry& e : layout.entries) {
     description += e.weight + " " + layout_name(e.layout) + " [";
     for (int64_t d : e.shape) description += std::to_string(d) + ",";

@@ -13,9 +13,11 @@ namespace loopvla::codegen {
 
 // How generated code reads a constant: as plain row-major floats, as a linear layer's weights
 // (kernels::pack_linear_weights layout), for the integer payload and scales of a quantized weight
-// read as floats by some op, as the stored bytes (decoded at open), and for a quantized linear
-// weight, as the codes and scales of kernels::pack_quantized_linear (kept quantized in memory).
-enum class Layout : uint8_t { kFloats, kLinear, kRaw, kQuantizedCodes, kQuantizedScales };
+// read as floats by some op, as the stored bytes (decoded at open), for a quantized linear
+// weight, as the codes and scales of kernels::pack_quantized_linear (kept quantized in memory),
+// and for a BF16 linear weight of a bf16-precision graph, as kernels::pack_bf16_linear_weights
+// panels of its own bits (never expanded to f32).
+enum class Layout : uint8_t { kFloats, kLinear, kRaw, kQuantizedCodes, kQuantizedScales, kBf16Linear };
 
 // What a quantized-panel entry is packed from: the dequantize node's payload and scale weights.
 struct QuantizedSource {
@@ -27,10 +29,16 @@ struct QuantizedSource {
 struct ConstantUse {
   bool plain = false;   // read as floats by some op
   bool linear = false;  // the weight operand of a linear or gate_up_swiglu
+  bool bf16 = false;    // linear, multiplied in the bf16 GEMM (Layout::kBf16Linear)
 };
 
+// Whether the graph computes its BF16 linears in bf16 (graph attribute `precision`, set by
+// `optimize --precision bf16`; absent means f32).
+bool computes_bf16(const Graph& graph);
+
 // Every weight and dequantize node the graph's ops read, with how they read it. A linear weight
-// operand must be a constant: generated code packs weights once, not per step.
+// operand must be a constant: generated code packs weights once, not per step. With bf16
+// precision a linear weight that is a BF16 constant runs the bf16 GEMM, as in the interpreter.
 std::map<ValueId, ConstantUse> constant_uses(const Graph& graph);
 
 struct PackedEntry {
@@ -52,8 +60,8 @@ struct WeightsLayout {
 
 WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, ConstantUse>& uses);
 
-// Writes the packed file atomically (converted to f32 and packed on the way; two passes over the
-// weights, the first for the checksum, so memory stays at one tensor).
+// Writes the packed file atomically (converted to f32 or bf16 panels and packed on the way; two
+// passes over the weights, the first for the checksum, so memory stays at one tensor).
 void write_packed_weights(const Graph& graph, const WeightsLayout& layout, const std::string& path);
 
 }  // namespace loopvla::codegen

@@ -1,6 +1,8 @@
 #include "graph/verifier.h"
 
 #include <set>
+#include <string>
+#include <variant>
 
 #include "graph/ops.h"
 #include "graph/type_rules.h"
@@ -21,6 +23,7 @@ class Verifier {
 
   void run() {
     if (g_.seq_bound() < 1) throw InputError("graph verifier: seq_bound must be at least 1");
+    verify_graph_attributes();
     std::set<ValueId> scope;
     verify_block(g_.top(), scope, /*in_region=*/false);
     std::set<std::string> names;
@@ -54,6 +57,16 @@ class Verifier {
     }
     if (in_region && (nodes.empty() || g_.node(nodes.back()).kind != OpKind::kYield)) {
       throw InputError("graph verifier: a loop body must end with yield");
+    }
+  }
+
+  // Graph attributes with a schema: those the interpreter and code generation act on.
+  void verify_graph_attributes() const {
+    const auto precision = g_.attrs().find("precision");
+    if (precision == g_.attrs().end()) return;
+    const auto* name = std::get_if<std::string>(&precision->second);
+    if (name == nullptr || (*name != "f32" && *name != "bf16")) {
+      throw InputError("graph verifier: graph attribute precision must be \"f32\" or \"bf16\", not " + (name ? "\"" + *name + "\"" : std::string("a number or list")));
     }
   }
 

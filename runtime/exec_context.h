@@ -1,9 +1,9 @@
 // What a threaded kernel call runs with: the thread pool and one scratch buffer, both owned by the
-// caller and made once (the interpreter holds one; a generated runtime is to hold one per policy
-// handle, sized at open, which is not wired yet: generated code calls the single-threaded
-// overloads, which compute the same bits). Kernels that take a context never allocate and never create threads;
-// they split work by pure functions of the sizes (ThreadPool::parallel_for), so every output
-// element is computed by one thread in a fixed order and the bits do not depend on the thread count.
+// caller and made once (the interpreter holds one; a generated runtime's policy_handle holds one,
+// made at policy_open and sized there for its pool: runtime/policy_model.h). Kernels that take a
+// context never allocate and never create threads; they split work by pure functions of the sizes
+// (ThreadPool::parallel_for), so every output element is computed by one thread in a fixed order
+// and the bits do not depend on the thread count.
 //
 // Sizing: scratch_floats must be at least the largest *_context_scratch_floats (runtime/kernels.h)
 // of the calls made with the context, each asked with the pool's thread count.

@@ -89,7 +89,9 @@ PackedWeights::PackedWeights(const std::string& path, uint64_t expected_layout_h
   const uint64_t version_and_size = read_u64(h + 8);
   const uint64_t version = version_and_size & 0xffffffffu, header_bytes = version_and_size >> 32;
   if (version != kPackedWeightsVersion) {
-    throw InputError(where + "format version " + std::to_string(version) + ", this runtime reads version " + std::to_string(kPackedWeightsVersion));
+    const std::string older = version < kPackedWeightsVersion ? " (written by an older loopvla)" : "";
+    throw InputError(where + "format version " + std::to_string(version) + older + ", this runtime reads version " + std::to_string(kPackedWeightsVersion) +
+                     "; regenerate the code and the weights together (loopvla build)");
   }
   if (header_bytes != kPackedWeightsHeaderBytes) throw InputError(where + "header size " + std::to_string(header_bytes) + " is not 64");
   const uint64_t layout = read_u64(h + 16);

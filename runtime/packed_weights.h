@@ -12,8 +12,12 @@
 //       40    24  zero
 //       64     …  payload: tensors at 64-byte aligned offsets, as the generated table says
 //
-// Float tensors are f32; linear weights are in kernels::pack_linear_weights layout; quantized
-// weights keep their integer payload and scales (decoded at open).
+// Float tensors are f32; linear weights are in kernels::pack_linear_weights layout, or, in a
+// bf16-precision model, kernels::pack_bf16_linear_weights panels of bf16 bits; quantized weights
+// keep their integer payload and scales (panel order for linears, raw where decoded at open).
+//
+// Versions: 1 (f32 and quantized entries only); 2 adds bf16 linear panels, and the runtime's
+// threaded kernels. A file of another version is refused by name: regenerate it with the code.
 #pragma once
 
 #include <cstddef>
@@ -26,7 +30,7 @@ namespace loopvla {
 class MappedFile;
 
 inline constexpr char kPackedWeightsMagic[8] = {'L', 'V', 'P', 'A', 'C', 'K', 'W', '\0'};
-inline constexpr uint32_t kPackedWeightsVersion = 1;
+inline constexpr uint32_t kPackedWeightsVersion = 2;
 inline constexpr uint64_t kPackedWeightsHeaderBytes = 64;
 inline constexpr uint64_t kPackedWeightsAlignment = 64;
 

@@ -2,6 +2,7 @@
 // compiled against the model's policy.h (for the step-shape fields of policy_inputs and
 // policy_outputs) and calls the model's half (runtime/policy_model.h) only with checked
 // arguments. loopvla's tests compile it against a hand-written model (tests/policy_api/).
+#include <algorithm>
 #include <cstdarg>
 #include <cstdio>
 #include <exception>
@@ -81,16 +82,35 @@ policy_tensor tensor_of(const TensorSpec& spec) {
 }  // namespace
 }  // namespace loopvla::policy
 
-policy_handle::policy_handle(const char* weights_path, const loopvla::policy::ModelInfo& model)
+namespace loopvla::policy {
+namespace {
+
+// `storage` resized to hold `bytes` from a kArenaAlignment-aligned address, which it returns.
+std::byte* aligned_block(std::vector<std::byte>& storage, size_t bytes) {
+  storage.resize(bytes + kArenaAlignment);
+  const auto address = reinterpret_cast<uintptr_t>(storage.data());
+  return storage.data() + (kArenaAlignment - address % kArenaAlignment) % kArenaAlignment;
+}
+
+int pool_threads(int threads) {
+  if (threads < 0) throw InputError("policy_open: threads must be 0 (the CPUs this process may run on) or more, not " + std::to_string(threads));
+  return threads == 0 ? ThreadPool::default_threads() : threads;
+}
+
+}  // namespace
+}  // namespace loopvla::policy
+
+policy_handle::policy_handle(const char* weights_path, int threads, const loopvla::policy::ModelInfo& model)
     : file(weights_path, model.layout_hash),
-      scratch(static_cast<size_t>(model.scratch_floats)),
+      pool(std::make_unique<loopvla::ThreadPool>(loopvla::policy::pool_threads(threads))),
       decoded(static_cast<size_t>(model.decoded_floats)),
-      panel_scratch(static_cast<size_t>(model.panel_scratch_floats)),
-      halting(loopvla::policy::halting_recipe(model.default_recipe), loopvla::policy::halting_bound(model)),
-      arena_storage_(static_cast<size_t>(model.arena_bytes) + loopvla::policy::kArenaAlignment) {
-  const auto address = reinterpret_cast<uintptr_t>(arena_storage_.data());
-  const size_t alignment = loopvla::policy::kArenaAlignment;
-  arena = arena_storage_.data() + (alignment - address % alignment) % alignment;
+      halting(loopvla::policy::halting_recipe(model.default_recipe), loopvla::policy::halting_bound(model)) {
+  arena = loopvla::policy::aligned_block(arena_storage_, static_cast<size_t>(model.arena_bytes));
+  // One scratch for both kinds of kernel call: they run one at a time.
+  scratch_floats = model.scratch_floats;
+  if (model.context_scratch_floats != nullptr) scratch_floats = std::max(scratch_floats, model.context_scratch_floats(pool->size()));
+  scratch = reinterpret_cast<float*>(loopvla::policy::aligned_block(scratch_storage_, static_cast<size_t>(scratch_floats) * sizeof(float)));
+  context = {pool.get(), scratch, scratch_floats};
 }
 
 int policy_handle::fail(const char* format, ...) {
@@ -105,13 +125,13 @@ using loopvla::policy::kModel;
 
 extern "C" {
 
-policy_handle* policy_open(const char* weights_path, char* error, size_t error_size) {
+policy_handle* policy_open(const char* weights_path, int threads, char* error, size_t error_size) {
   if (weights_path == nullptr) {
     loopvla::policy::copy_error("policy_open: the weights path must not be null", error, error_size);
     return nullptr;
   }
   try {
-    return loopvla::policy::open_model(weights_path).release();
+    return loopvla::policy::open_model(weights_path, threads).release();
   } catch (const std::exception& e) {
     loopvla::policy::copy_error(e.what(), error, error_size);
     return nullptr;
@@ -129,6 +149,8 @@ int policy_step(policy_handle* h, const policy_inputs* in, const policy_recipe* 
     return h->fail("%s", e.what());
   }
 }
+
+int policy_threads(const policy_handle* h) { return h != nullptr ? h->pool->size() : 0; }
 
 const char* policy_last_error(const policy_handle* h) { return h != nullptr ? h->error : "no handle"; }
 

@@ -27,11 +27,16 @@ typedef struct policy_recipe {
   double theta;            /* adaptive:theta, (0, 1] */
 } policy_recipe;
 
-/* Maps the packed weights file and checks its header, layout and checksum. NULL on failure, the
- * reason in error (error_size > 0). */
-policy_handle* policy_open(const char* weights_path, char* error, size_t error_size);
+/* Maps the packed weights file, checks its header, layout and checksum, and starts the kernels'
+ * thread pool: `threads` threads (the caller's one included), 0 for the CPUs this process may run
+ * on (its affinity mask). Outputs do not depend on the thread count. NULL on failure, the reason
+ * in error (error_size > 0). */
+policy_handle* policy_open(const char* weights_path, int threads, char* error, size_t error_size);
+/* The thread count the handle's kernels run on (0 for a NULL handle). */
+int policy_threads(const policy_handle* handle);
 /* One control step: 0 on success, else non-zero and policy_last_error says why. recipe NULL: the
- * model's default. Worst case: N iterations; no heap allocation, no I/O. */
+ * model's default. Worst case: N iterations; no heap allocation, no I/O, no thread started. One
+ * step at a time per handle (the handle's pool runs one job at a time). */
 int policy_step(policy_handle* handle, const policy_inputs* inputs, const policy_recipe* recipe, policy_outputs* outputs);
 const char* policy_last_error(const policy_handle* handle);
 void policy_close(policy_handle* handle);

@@ -4,9 +4,11 @@
 // `loopvla run` uses.
 //
 //   policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace]
-//          [--repeat N]
+//          [--repeat N] [--threads N]
 //
 // --weights defaults to $POLICY_WEIGHTS, else weights.bin beside the program or one folder up.
+// --threads: the kernels' threads (default 0: the CPUs this process may run on); the outputs do
+// not depend on it.
 // position_ids, when the model takes them and the file lacks them, are computed as `loopvla run`
 // does (0..S-1, or M-RoPE ids from the image placeholders and image_grid_thw).
 #include <algorithm>
@@ -26,6 +28,7 @@
 #include "runtime/host_tensor.h"
 #include "runtime/io/tensor_io.h"
 #include "runtime/positions.h"
+#include "runtime/thread_pool.h"
 
 namespace {
 
@@ -36,10 +39,26 @@ struct Args {
   std::string inputs, output, weights, recipe;
   bool trace = false;
   int repeat = 1;
+  int threads = 0;
 };
 
 [[noreturn]] void usage(const std::string& problem) {
-  throw InputError(problem + "\nusage: policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N]");
+  throw InputError(problem + "\nusage: policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N] [--threads N]");
+}
+
+// A whole decimal number within [low, high], or a usage error naming the flag.
+int int_flag(const std::string& flag, const std::string& text, int low, int high) {
+  size_t used = 0;
+  long value = 0;
+  try {
+    value = std::stol(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != text.size() || value < low || value > high) {
+    usage(flag + " must be a whole number within " + std::to_string(low) + ".." + std::to_string(high) + ", not '" + text + "'");
+  }
+  return static_cast<int>(value);
 }
 
 Args parse(int argc, char** argv) {
@@ -55,11 +74,11 @@ Args parse(int argc, char** argv) {
     else if (flag == "--weights") a.weights = value();
     else if (flag == "--recipe") a.recipe = value();
     else if (flag == "--trace") a.trace = true;
-    else if (flag == "--repeat") a.repeat = std::atoi(value().c_str());
+    else if (flag == "--repeat") a.repeat = int_flag(flag, value(), 1, 1000000);
+    else if (flag == "--threads") a.threads = int_flag(flag, value(), 0, loopvla::ThreadPool::kMaxThreads);
     else usage("unknown flag '" + flag + "'");
   }
   if (a.inputs.empty() || a.output.empty()) usage("--inputs and -o are required");
-  if (a.repeat < 1) usage("--repeat must be at least 1");
   return a;
 }
 
@@ -156,7 +175,7 @@ int run(int argc, char** argv) {
   const policy_inputs in = bind_inputs(inputs);
   const std::string weights = args.weights.empty() ? default_weights(argv[0]) : args.weights;
   const auto open_start = std::chrono::steady_clock::now();
-  policy_handle* handle = policy_open(weights.c_str(), error, sizeof error);
+  policy_handle* handle = policy_open(weights.c_str(), args.threads, error, sizeof error);
   if (handle == nullptr) throw InputError(error);
   const double open_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - open_start).count();
   policy_outputs out{};
@@ -171,12 +190,13 @@ int run(int argc, char** argv) {
     step_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
   }
   const auto tensors = collect_outputs(out);
+  const int threads = policy_threads(handle);
   policy_close(handle);
   loopvla::write_tensor_file(args.output, tensors, {{"loopvla.source", "policy"}});
   if (args.trace) print_trace(tensors);
   std::sort(step_ms.begin(), step_ms.end());
-  std::printf("wrote %s (%zu tensors); open %.2f ms, step %.2f ms (median of %d)\n", args.output.c_str(), tensors.size(), open_ms,
-              step_ms[step_ms.size() / 2], args.repeat);
+  std::printf("wrote %s (%zu tensors); open %.2f ms, step %.2f ms (median of %d, %d threads)\n", args.output.c_str(), tensors.size(), open_ms,
+              step_ms[step_ms.size() / 2], args.repeat, threads);
   return 0;
 }
 

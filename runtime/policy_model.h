@@ -12,9 +12,11 @@
 #include <span>
 #include <vector>
 
+#include "runtime/exec_context.h"
 #include "runtime/halting.h"
 #include "runtime/packed_weights.h"
 #include "runtime/policy_api.h"
+#include "runtime/thread_pool.h"
 
 namespace loopvla::policy {
 
@@ -39,9 +41,11 @@ struct ModelInfo {
   policy_recipe default_recipe = {POLICY_RECIPE_OPTIMAL, 0, 0.68};
   uint64_t layout_hash = 0;    // of the packed weights' table the code binds
   int64_t arena_bytes = 0;     // the memory plan's peak at max_seq_len
-  int64_t scratch_floats = 0;  // the largest kernel scratch any op needs
+  int64_t scratch_floats = 0;  // the largest scratch a single-threaded kernel call needs
+  // The largest *_context_scratch_floats of the threaded kernel calls (linear, gate_up_swiglu,
+  // attention) at max_seq_len, for a pool of `threads`: known only at open. Null: none.
+  int64_t (*context_scratch_floats)(int threads) = nullptr;
   int64_t decoded_floats = 0;  // quantized weights read as floats, decoded at open
-  int64_t panel_scratch_floats = 0;  // quantized linears' dequantized panels
   std::span<const TensorSpec> inputs;
   std::span<const TensorSpec> outputs;
 };
@@ -51,11 +55,13 @@ policy_recipe c_recipe(const HaltingRecipe& r);
 
 }  // namespace loopvla::policy
 
-// An open model: the mapped weights and every buffer a step uses, allocated once here so that
-// policy_step never allocates. The generated model.cpp derives its handle from this one, adding
-// its weights struct.
+// An open model: the mapped weights, the thread pool and every buffer a step uses, made once here
+// so that policy_step never allocates and never starts a thread. The generated model.cpp derives
+// its handle from this one, adding its weights struct.
 struct policy_handle {
-  policy_handle(const char* weights_path, const loopvla::policy::ModelInfo& model);
+  // threads: the pool's size, 0 for ThreadPool::default_threads() (the CPUs in the affinity
+  // mask); negative or above ThreadPool::kMaxThreads is an InputError.
+  policy_handle(const char* weights_path, int threads, const loopvla::policy::ModelInfo& model);
   virtual ~policy_handle() = default;
   policy_handle(const policy_handle&) = delete;
   policy_handle& operator=(const policy_handle&) = delete;
@@ -64,15 +70,19 @@ struct policy_handle {
   [[gnu::format(printf, 2, 3)]] int fail(const char* format, ...);
 
   loopvla::PackedWeights file;
+  std::unique_ptr<loopvla::ThreadPool> pool;
   std::byte* arena = nullptr;   // kArenaAlignment-aligned, arena_bytes long
-  std::vector<float> scratch;   // kernels' working memory, one call at a time
+  // The kernels' working memory, one call at a time: kArenaAlignment-aligned, scratch_floats
+  // long (the larger of ModelInfo::scratch_floats and context_scratch_floats(pool->size())).
+  float* scratch = nullptr;
+  int64_t scratch_floats = 0;
+  loopvla::kernels::ExecContext context;  // the pool and the scratch, for the threaded kernels
   std::vector<float> decoded;   // quantized weights decoded at open
-  std::vector<float> panel_scratch;
   loopvla::HaltingState halting;
   char error[512] = "";
 
  private:
-  std::vector<std::byte> arena_storage_;
+  std::vector<std::byte> arena_storage_, scratch_storage_;
 };
 
 // Defined by the generated model.cpp.
@@ -80,7 +90,7 @@ namespace loopvla::policy {
 
 extern const ModelInfo kModel;
 // Throws InputError (or any std::exception) when the weights file cannot be used.
-std::unique_ptr<policy_handle> open_model(const char* weights_path);
+std::unique_ptr<policy_handle> open_model(const char* weights_path, int threads);
 // One step on checked arguments: 0, or h.fail(...) naming what is wrong with the inputs.
 int forward(policy_handle& h, const policy_inputs& in, const HaltingRecipe& recipe, policy_outputs& out);
 // The fields of the model's structs by index (kModel.inputs / kModel.outputs order).

@@ -1,10 +1,11 @@
 // Generated runtimes (codegen/): golden source, bit-identity with the interpreter through
-// `loopvla verify` at atol 0, no heap allocation in step, and refusal of bad weights files and
-// bad requests. The projects are built once by the CTest fixture tests/codegen/build_projects.sh
+// `loopvla verify` at atol 0 (f32, int8, int4, bf16; 1, 2 and 3 threads), no heap allocation and
+// no thread started in step, and refusal of bad weights files and bad requests. The projects are built once by the CTest fixture tests/codegen/build_projects.sh
 // (into LOOPVLA_CODEGEN_WORK); see there for the two models.
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -49,10 +50,13 @@ TEST(Codegen, GoldenSourceForTheBundledModel) {
   }
 }
 
-void expect_bit_identical(const std::string& model, const std::string& runtime, const std::string& recipe, int seq_len, int seed) {
+// `loopvla verify MODEL RUNTIME` at atol 0; threads > 0: both sides on that many threads.
+void expect_bit_identical(const std::string& model, const std::string& runtime, const std::string& recipe, int seq_len, int seed, int threads = 0) {
+  const std::string suffix = threads > 0 ? "-t" + std::to_string(threads) : "";
   const auto r = run_cli("verify " + model + " " + runtime + " --random-inputs --seed " + std::to_string(seed) + " --seq-len " + std::to_string(seq_len) +
-                         " --recipe " + recipe + " --atol 0 --rtol 0 --save-inputs " + work("inputs-" + model.substr(model.rfind('/') + 1) + "-" + recipe + ".safetensors"));
-  EXPECT_EQ(r.exit_code, 0) << recipe << "\n" << r.output;
+                         " --recipe " + recipe + " --atol 0 --rtol 0" + (threads > 0 ? " --threads " + std::to_string(threads) : "") + " --save-inputs " +
+                         work("inputs-" + model.substr(model.rfind('/') + 1) + "-" + recipe + suffix + ".safetensors"));
+  EXPECT_EQ(r.exit_code, 0) << recipe << " threads " << threads << "\n" << r.output;
   EXPECT_NE(r.output.find("PASSED (atol 0, rtol 0"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("selected iteration agrees"), std::string::npos) << r.output;
 }
@@ -84,6 +88,56 @@ TEST(Codegen, QuantizedLinearsStayQuantizedAndBitIdentical) {
   }
 }
 
+// The tensors of two safetensors files, element for element (f32 compared as bits).
+void expect_same_tensors(const std::string& a, const std::string& b) {
+  const auto x = read_tensor_file(a), y = read_tensor_file(b);
+  ASSERT_EQ(x.size(), y.size()) << a << " vs " << b;
+  for (const auto& [name, t] : x) {
+    ASSERT_TRUE(y.count(name)) << name;
+    const HostTensor& u = y.at(name);
+    EXPECT_EQ(u.shape, t.shape) << name;
+    EXPECT_EQ(u.i64, t.i64) << name;
+    ASSERT_EQ(u.f32.size(), t.f32.size()) << name;
+    EXPECT_EQ(std::memcmp(u.f32.data(), t.f32.data(), t.f32.size() * sizeof(float)), 0) << name << ": " << a << " vs " << b;
+  }
+}
+
+// The policy program on 1, 2 and 3 threads: the same bits as each other, and each as the
+// interpreter on as many threads. The small model's shapes are above the kernels' threading
+// thresholds, so the work really is split (f32 and int8 panels here, bf16 below).
+void expect_thread_count_independent(const std::string& model, const std::string& runtime, const std::vector<int>& counts, int seed) {
+  int s = seed;
+  for (const int threads : counts) expect_bit_identical(work(model), work(runtime), "optimal", 200, s++, threads);
+  const std::string inputs = work("inputs-" + model + "-optimal-t" + std::to_string(counts.front()) + ".safetensors");
+  test::ScratchDir dir;
+  for (const int threads : counts) {
+    const auto r = run_command(work(runtime + "/build/policy") + " --inputs " + inputs + " -o " + dir.file("t" + std::to_string(threads)) + " --recipe optimal --threads " +
+                               std::to_string(threads));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    EXPECT_NE(r.output.find(", " + std::to_string(threads) + " threads)"), std::string::npos) << r.output;
+    if (threads != counts.front()) expect_same_tensors(dir.file("t" + std::to_string(counts.front())), dir.file("t" + std::to_string(threads)));
+  }
+}
+
+TEST(Codegen, OutputsDoNotDependOnTheThreadCountF32) { expect_thread_count_independent("small-f32-opt.safetensors", "small-f32-rt", {1, 2, 3}, 60); }
+
+TEST(Codegen, OutputsDoNotDependOnTheThreadCountInt8) { expect_thread_count_independent("small-opt.safetensors", "small-rt", {1, 2, 3}, 70); }
+
+// Precision bf16: the BF16 linear weights are in weights.bin as bf16 panels of their own bits (not
+// f32), the code multiplies them with the bf16 GEMM, and the bits are the interpreter's.
+TEST(Codegen, Bf16RuntimeIsBitIdenticalToTheInterpreter) {
+  expect_thread_count_independent("small-bf16-opt.safetensors", "small-bf16-rt", {1, 2}, 80);
+  int seed = 90;
+  for (const char* recipe : {"fixed:2", "adaptive:0.68"}) expect_bit_identical(work("small-bf16-opt.safetensors"), work("small-bf16-rt"), recipe, 150, seed++);
+  const std::string source = read_text(work("small-bf16-rt/model.cpp"));
+  EXPECT_NE(source.find(".bf16 = bf16_at(payload, "), std::string::npos);
+  EXPECT_NE(source.find("bf16 panels for k::linear"), std::string::npos);
+  EXPECT_EQ(read_text(work("small-f32-rt/model.cpp")).find(".bf16 = "), std::string::npos);
+  // The decoder layers' linears hold 2 bytes a weight instead of 4: most of the file.
+  const auto bf16_bytes = fs::file_size(work("small-bf16-rt/weights.bin")), f32_bytes = fs::file_size(work("small-f32-rt/weights.bin"));
+  EXPECT_LT(static_cast<double>(bf16_bytes), 0.75 * static_cast<double>(f32_bytes)) << bf16_bytes << " vs " << f32_bytes;
+}
+
 TEST(Codegen, PlainDecoderRuntimeIsBitIdenticalToTheInterpreter) {
   const auto r = run_cli("verify " + test::data_path("hf-tiny/qwen2") + " " + work("qwen2-rt") + " --random-inputs --seed 3 --seq-len 12 --atol 0 --rtol 0");
   EXPECT_EQ(r.exit_code, 0) << r.output;
@@ -91,10 +145,18 @@ TEST(Codegen, PlainDecoderRuntimeIsBitIdenticalToTheInterpreter) {
   EXPECT_NE(r.output.find("ok   hidden_states"), std::string::npos) << r.output;
 }
 
-TEST(Codegen, StepDoesNotAllocate) {
-  const auto r = run_command(work("alloc_check") + " " + work("bundled-rt/weights.bin") + " 254 255");
+TEST(Codegen, StepDoesNotAllocateNorStartThreads) {
+  const auto r = run_command(work("alloc_check") + " " + work("bundled-rt/weights.bin"));
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("18 steps: 0 heap allocations inside policy_step"), std::string::npos) << r.output;
+  // Threaded kernels (the small model at S = 200), on pools of 2 and 3.
+  for (const int threads : {2, 3}) {
+    const auto t = run_command(work("alloc_check_small") + " " + work("small-rt/weights.bin") + " " + std::to_string(threads) + " 189");
+    EXPECT_EQ(t.exit_code, 0) << t.output;
+    EXPECT_NE(t.output.find("18 steps: 0 heap allocations inside policy_step"), std::string::npos) << t.output;
+    const std::string n = std::to_string(threads);
+    EXPECT_NE(t.output.find("pool of " + n + " threads; process threads after open " + n + ", after the steps " + n), std::string::npos) << t.output;
+  }
 }
 
 TEST(Codegen, PolicyProgramWritesRunsSchemaAndTraces) {
@@ -139,7 +201,10 @@ TEST(Codegen, PolicyRefusesBadWeightsFiles) {
   const auto magic = policy_with_weights([](std::vector<uint8_t>& b) { b[0] = 'X'; });
   EXPECT_NE(magic.output.find("bad magic"), std::string::npos) << magic.output;
   const auto version = policy_with_weights([](std::vector<uint8_t>& b) { b[8] = 9; });
-  EXPECT_NE(version.output.find("format version 9"), std::string::npos) << version.output;
+  EXPECT_NE(version.output.find("format version 9, this runtime reads version 2"), std::string::npos) << version.output;
+  const auto older = policy_with_weights([](std::vector<uint8_t>& b) { b[8] = 1; });
+  EXPECT_EQ(older.exit_code, 2);
+  EXPECT_NE(older.output.find("format version 1 (written by an older loopvla), this runtime reads version 2; regenerate"), std::string::npos) << older.output;
   const auto header = policy_with_weights([](std::vector<uint8_t>& b) { b.erase(b.begin() + 10, b.end()); });
   EXPECT_NE(header.output.find("shorter than its 64-byte header"), std::string::npos) << header.output;
   const auto other = run_command(work("bundled-rt/build/policy") + " --weights " + work("small-rt/weights.bin") + " --inputs " +
@@ -157,6 +222,11 @@ TEST(Codegen, PolicyRefusesBadInputsAndFlags) {
   const auto flag = run_command(policy + " --bogus");
   EXPECT_EQ(flag.exit_code, 2);
   EXPECT_NE(flag.output.find("unknown flag '--bogus'"), std::string::npos) << flag.output;
+  for (const char* bad : {"-1", "two", "1025", "2x"}) {
+    const auto threads = run_command(policy + " --inputs " + work("inputs.safetensors") + " -o " + dir.file("o") + " --threads " + bad);
+    EXPECT_EQ(threads.exit_code, 2) << bad;
+    EXPECT_NE(threads.output.find("--threads must be a whole number within 0..1024, not '" + std::string(bad) + "'"), std::string::npos) << threads.output;
+  }
   // 8 action placeholders are required; a prompt without them is refused, naming the count.
   write_tensor_file(dir.file("short.safetensors"), {{"input_ids", HostTensor::ints({3}, {1, 2, 3})}});
   const auto missing = run_command(policy + " --inputs " + dir.file("short.safetensors") + " -o " + dir.file("o"));
@@ -176,11 +246,6 @@ TEST(Codegen, CodegenRefusesBadRequestsAndLeavesNothingBehind) {
   const auto bound = run_cli("codegen " + work("bundled-opt.safetensors") + " -o " + dir.file("rt") + " --max-seq-len 5000");
   EXPECT_EQ(bound.exit_code, 2);
   EXPECT_NE(bound.output.find("above the graph's bound 1024"), std::string::npos) << bound.output;
-  // A bf16 graph is refused until generated runtimes compute bf16 too (the interpreter does).
-  ASSERT_EQ(run_cli("optimize " + work("bundled-loop.safetensors") + " -o " + dir.file("bf16.safetensors") + " --precision bf16").exit_code, 0);
-  const auto bf16 = run_cli("codegen " + dir.file("bf16.safetensors") + " -o " + dir.file("rt"));
-  EXPECT_EQ(bf16.exit_code, 2);
-  EXPECT_NE(bf16.output.find("precision is bf16"), std::string::npos) << bf16.output;
   const auto missing = run_cli("codegen " + dir.file("nothing.safetensors") + " -o " + dir.file("rt"));
   EXPECT_EQ(missing.exit_code, 2);
   for (const auto& entry : fs::directory_iterator(dir.path())) EXPECT_EQ(entry.path().filename().string().find("rt"), std::string::npos) << entry.path();

@@ -136,6 +136,32 @@ TEST(GraphVerifier, RejectsBrokenGraphs) {
   }
 }
 
+// `precision` is the one graph attribute with a schema (f32 | bf16): the interpreter and codegen act on it.
+TEST(GraphVerifier, ChecksThePrecisionAttribute) {
+  const std::vector<float> w = {0.5f, 0.0f, 0.25f, 1.0f};
+  const std::string good = print_graph(residual_loop_graph(w, 3));
+  const auto verify_with = [&](const std::string& line) {
+    Graph g;
+    g.add_weight("w", WeightRef{DType::kF32, {2, 2}, std::as_bytes(std::span(w))});
+    std::string text = good;
+    text.insert(text.find('\n', text.find("seq_bound")) + 1, line + "\n");
+    parse_graph(text, g);
+    verify_graph(g);
+  };
+  EXPECT_NO_THROW(verify_with("graph_attr precision = \"bf16\""));
+  EXPECT_NO_THROW(verify_with("graph_attr precision = \"f32\""));
+  for (const auto& [line, expected] : std::vector<std::pair<std::string, std::string>>{
+           {"graph_attr precision = \"fp16\"", "graph attribute precision must be \"f32\" or \"bf16\", not \"fp16\""},
+           {"graph_attr precision = 16", "graph attribute precision must be \"f32\" or \"bf16\", not a number or list"}}) {
+    try {
+      verify_with(line);
+      ADD_FAILURE() << "accepted: " << line;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(GraphText, ParserErrorsNameTheLine) {
   Graph g;
   try {

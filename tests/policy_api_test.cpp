@@ -4,6 +4,7 @@
 // generated projects' end-to-end checks are in codegen_test.cpp.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -35,11 +36,14 @@ std::vector<double> g_scores = {0.1, 0.2, 0.3};
 bool g_forward_throws = false;
 
 struct TestModel final : policy_handle {
-  explicit TestModel(const char* path) : policy_handle(path, kModel) {}
+  TestModel(const char* path, int threads) : policy_handle(path, threads, kModel) {}
   float hidden[POLICY_MAX_SEQ_LEN * 2] = {};
   float s[POLICY_MAX_ITERATIONS] = {};
   float remaining[POLICY_MAX_ITERATIONS + 1] = {};
 };
+
+// The test model's threaded-kernel scratch: 100 floats a thread, so the sizing is visible.
+int64_t test_context_scratch(int threads) { return 100 * threads; }
 
 }  // namespace
 
@@ -49,14 +53,14 @@ const ModelInfo kModel = {
     .default_recipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.5},
     .layout_hash = kTestLayoutHash,
     .arena_bytes = 256,
-    .scratch_floats = 4,
+    .scratch_floats = 150,
+    .context_scratch_floats = test_context_scratch,
     .decoded_floats = 0,
-    .panel_scratch_floats = 0,
     .inputs = kTestInputs,
     .outputs = kTestOutputs,
 };
 
-std::unique_ptr<policy_handle> open_model(const char* weights_path) { return std::make_unique<TestModel>(weights_path); }
+std::unique_ptr<policy_handle> open_model(const char* weights_path, int threads) { return std::make_unique<TestModel>(weights_path, threads); }
 
 int forward(policy_handle& handle, const policy_inputs& in, const HaltingRecipe& recipe, policy_outputs& out) {
   if (g_forward_throws) throw std::runtime_error("the test model threw");
@@ -116,7 +120,7 @@ struct Step : ::testing::Test {
     g_scores = {0.1, 0.2, 0.3};
     g_forward_throws = false;
     char error[256] = "";
-    handle = policy_open(write_weights(dir, kTestLayoutHash).c_str(), error, sizeof error);
+    handle = policy_open(write_weights(dir, kTestLayoutHash).c_str(), 1, error, sizeof error);
     ASSERT_NE(handle, nullptr) << error;
     in.seq_len = 4;
     ASSERT_EQ(policy_set_input(&in, 0, ids.data()), 0);
@@ -259,22 +263,56 @@ TEST(PolicyApi, InputSpecsComeFromTheModelsTable) {
 TEST(PolicyApi, OpenRefusesMissingAndForeignWeightsWithTheReason) {
   test::ScratchDir dir;
   char error[256] = "";
-  EXPECT_EQ(policy_open(dir.file("absent.bin").c_str(), error, sizeof error), nullptr);
+  EXPECT_EQ(policy_open(dir.file("absent.bin").c_str(), 0, error, sizeof error), nullptr);
   EXPECT_NE(std::string(error).find("absent.bin"), std::string::npos) << error;
-  EXPECT_EQ(policy_open(write_weights(dir, kTestLayoutHash + 1).c_str(), error, sizeof error), nullptr);
+  EXPECT_EQ(policy_open(write_weights(dir, kTestLayoutHash + 1).c_str(), 0, error, sizeof error), nullptr);
   EXPECT_NE(std::string(error).find("packed for a different model"), std::string::npos) << error;
-  EXPECT_EQ(policy_open(nullptr, error, sizeof error), nullptr);
+  EXPECT_EQ(policy_open(nullptr, 0, error, sizeof error), nullptr);
   EXPECT_STREQ(error, "policy_open: the weights path must not be null");
-  EXPECT_EQ(policy_open(dir.file("absent.bin").c_str(), nullptr, 0), nullptr);
+  EXPECT_EQ(policy_open(dir.file("absent.bin").c_str(), 0, nullptr, 0), nullptr);
 }
 
-TEST(PolicyApi, TheArenaIsAlignedForTheMemoryPlan) {
+TEST(PolicyApi, OpenRefusesBadThreadCounts) {
+  test::ScratchDir dir;
+  const std::string weights = write_weights(dir, kTestLayoutHash);
+  char error[256] = "";
+  EXPECT_EQ(policy_open(weights.c_str(), -1, error, sizeof error), nullptr);
+  EXPECT_STREQ(error, "policy_open: threads must be 0 (the CPUs this process may run on) or more, not -1");
+  EXPECT_EQ(policy_open(weights.c_str(), ThreadPool::kMaxThreads + 1, error, sizeof error), nullptr);
+  EXPECT_NE(std::string(error).find("is above 1024"), std::string::npos) << error;
+  EXPECT_EQ(policy_threads(nullptr), 0);
+}
+
+// The pool is made at open with the count asked for (0: the default), and the one scratch buffer
+// is sized for it: the larger of the single-threaded need (150) and the threaded one (100 a thread).
+TEST(PolicyApi, OpenMakesThePoolAndSizesTheScratchForIt) {
+  test::ScratchDir dir;
+  const std::string weights = write_weights(dir, kTestLayoutHash);
+  char error[256] = "";
+  for (const int threads : {1, 2, 3}) {
+    policy_handle* h = policy_open(weights.c_str(), threads, error, sizeof error);
+    ASSERT_NE(h, nullptr) << error;
+    EXPECT_EQ(policy_threads(h), threads);
+    EXPECT_EQ(h->context.pool, h->pool.get());
+    EXPECT_EQ(h->context.threads(), threads);
+    EXPECT_EQ(h->scratch_floats, std::max<int64_t>(150, 100 * threads));
+    EXPECT_EQ(h->context.scratch, h->scratch);
+    EXPECT_EQ(h->context.scratch_floats, h->scratch_floats);
+    policy_close(h);
+  }
+  policy_handle* h = policy_open(weights.c_str(), 0, error, sizeof error);
+  ASSERT_NE(h, nullptr) << error;
+  EXPECT_EQ(policy_threads(h), ThreadPool::default_threads());
+  policy_close(h);
+}
+
+TEST(PolicyApi, TheArenaAndScratchAreAlignedForTheMemoryPlanAndTheKernels) {
   test::ScratchDir dir;
   char error[256] = "";
-  policy_handle* h = policy_open(write_weights(dir, kTestLayoutHash).c_str(), error, sizeof error);
+  policy_handle* h = policy_open(write_weights(dir, kTestLayoutHash).c_str(), 2, error, sizeof error);
   ASSERT_NE(h, nullptr) << error;
   EXPECT_EQ(reinterpret_cast<uintptr_t>(h->arena) % kArenaAlignment, 0u);
-  EXPECT_EQ(h->scratch.size(), 4u);
+  EXPECT_EQ(reinterpret_cast<uintptr_t>(h->scratch) % kArenaAlignment, 0u);
   policy_close(h);
 }
 

@@ -47,7 +47,7 @@ Interpreter::Traced Stage::run(std::map<std::string, HostTensor> inputs, const R
   const std::string in = (temp.path / "inputs.safetensors").string(), out = (temp.path / "outputs.safetensors").string();
   const std::string log = (temp.path / "policy.log").string();
   write_tensor_file(in, inputs);
-  const std::string command = codegen::policy_command(program_, in, out, options.recipe, log);
+  const std::string command = codegen::policy_command(program_, in, out, options.recipe, options.threads, log);
   if (std::system(command.c_str()) != 0) {
     std::ifstream text(log);
     std::stringstream said;

@@ -23,7 +23,7 @@ struct VerifyOptions {
   bool fail_fast = false;
   std::string recipe;          // overrides both models' halting recipe
   std::string plot_dir;        // PNG charts
-  int threads = 0;             // the interpreters' thread count (0: the online cores); results do not depend on it
+  int threads = 0;             // the kernels' thread count on each side, interpreter or generated runtime (0: the default); results do not depend on it
 };
 
 struct VerifyResult {

@@ -55,7 +55,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "control_loop: %s\n", error);
     return 2;
   }
-  policy_handle* policy = policy_open(argv[1], error, sizeof error);
+  policy_handle* policy = policy_open(argv[1], 0, error, sizeof error);  // 0 threads: the CPUs this process may run on
   if (policy == nullptr) {
     std::fprintf(stderr, "control_loop: %s\n", error);
     return 2;

@@ -1,10 +1,14 @@
-// Counts heap allocations inside policy_step of a generated runtime (linked against its
-// libpolicy.a). Every allocation function of the C library and of C++ goes through the counters
-// below; the count must stay at zero from the end of policy_open to policy_close.
-//   alloc_check WEIGHTS ACTION_ID SUFFICIENCY_ID
-// Steps a 51-token prompt (40 text tokens, 8 action and 3 sufficiency placeholders) under several
-// recipes, three times each, and prints the allocations seen in open (must be some: the counters
-// work) and in the steps (must be none).
+// Counts heap allocations and threads inside policy_step of a generated runtime (linked against
+// its libpolicy.a). Every allocation function of the C library and of C++ goes through the
+// counters below; the count must stay at zero from the end of policy_open to policy_close, and the
+// process's threads (/proc/self/task) must be the pool's, made at open, before and after the steps.
+//   alloc_check WEIGHTS [THREADS] [TEXT_TOKENS]
+// Steps a prompt of TEXT_TOKENS (default 40) text tokens and the model's action and sufficiency
+// placeholders (policy.h: POLICY_ACTION_TOKEN_ID x POLICY_ACTION_TOKENS, then the sufficiency ones)
+// under several recipes, three times each, on a pool of THREADS (default 1), and prints the
+// allocations seen in open (must be some: the counters work) and in the steps (must be none).
+#include <dirent.h>
+
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -48,22 +52,34 @@ extern "C" int posix_memalign(void** out, size_t alignment, size_t n) {
   return *out != nullptr ? 0 : 12;
 }
 
+// The threads of this process (entries of /proc/self/task), counted outside the counted regions.
+int thread_count() {
+  DIR* tasks = opendir("/proc/self/task");
+  if (tasks == nullptr) return -1;
+  int n = 0;
+  while (const dirent* e = readdir(tasks)) n += e->d_name[0] != '.';
+  closedir(tasks);
+  return n;
+}
+
 int main(int argc, char** argv) {
-  if (argc != 4) {
-    std::fprintf(stderr, "usage: alloc_check WEIGHTS ACTION_ID SUFFICIENCY_ID\n");
+  if (argc < 2 || argc > 4) {
+    std::fprintf(stderr, "usage: alloc_check WEIGHTS [THREADS] [TEXT_TOKENS]\n");
     return 2;
   }
+  const int threads = argc > 2 ? std::atoi(argv[2]) : 1;
+  const int64_t text_tokens = argc > 3 ? std::atoll(argv[3]) : 40;
   std::vector<int64_t> ids;
-  for (int64_t t = 1; t <= 40; ++t) ids.push_back(t);
-  for (int i = 0; i < 8; ++i) ids.push_back(std::atoll(argv[2]));
-  for (int i = 0; i < 3; ++i) ids.push_back(std::atoll(argv[3]));
+  for (int64_t t = 1; t <= text_tokens; ++t) ids.push_back(t);
+  for (int i = 0; i < POLICY_ACTION_TOKENS; ++i) ids.push_back(POLICY_ACTION_TOKEN_ID);
+  for (int i = 0; i < POLICY_SUFFICIENCY_TOKENS; ++i) ids.push_back(POLICY_SUFFICIENCY_TOKEN_ID);
   const int64_t seq = static_cast<int64_t>(ids.size());
   std::vector<int64_t> positions;  // text only: t = h = w = 0..S-1 (one row, or three for M-RoPE)
   for (int row = 0; row < 3; ++row) for (int64_t t = 0; t < seq; ++t) positions.push_back(t);
 
   char error[512];
   counting = true;  // open allocates (arena, scratch): seeing that proves the counters work
-  policy_handle* h = policy_open(argv[1], error, sizeof error);
+  policy_handle* h = policy_open(argv[1], threads, error, sizeof error);
   counting = false;
   const long open_allocations = allocations;
   allocations = 0;
@@ -82,6 +98,7 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  const int threads_after_open = thread_count();
   const char* recipes[] = {"fixed:1", "fixed:4", "optimal", "adaptive:0.5", "adaptive:0.99", "adaptive:1"};
   policy_outputs out{};
   int steps = 0;
@@ -102,7 +119,11 @@ int main(int argc, char** argv) {
       ++steps;
     }
   }
+  const int threads_after_steps = thread_count();
+  const int pool = policy_threads(h);
   policy_close(h);
   std::printf("policy_open: %ld heap allocations; %d steps: %ld heap allocations inside policy_step\n", open_allocations, steps, allocations);
-  return allocations == 0 && open_allocations > 0 ? 0 : 1;
+  std::printf("pool of %d threads; process threads after open %d, after the steps %d\n", pool, threads_after_open, threads_after_steps);
+  const bool same_threads = threads_after_open == pool && threads_after_steps == pool;
+  return allocations == 0 && open_allocations > 0 && same_threads ? 0 : 1;
 }

@@ -5,14 +5,19 @@
 #   cross-attention sufficiency head), optimized with the default passes, built; bundled-int4-*:
 #   the same loop model quantized int4:g32.
 # WORK/small-*:   a loop model with realistic proportions (the `small` synth: hidden 256, 8 layers,
-#   GQA 8:2, head_dim 64), 2 anchors + 3 shared x 4, MLP sufficiency head, int8 weights, built.
+#   GQA 8:2, head_dim 64), 2 anchors + 3 shared x 4, MLP sufficiency head, int8 weights, built;
+#   small-f32-* the same loop model optimized without quantization, small-bf16-* with
+#   --precision bf16 (its shapes are large enough that the kernels run threaded).
 # WORK/qwen2-rt:   the plain decoder of the tests/data/hf-tiny/qwen2 fixture (hidden states, logits).
 # WORK/inputs.safetensors: random inputs for the bundled model.
-# WORK/alloc_check: tests/codegen/alloc_check.cpp linked against the bundled libpolicy.a.
+# WORK/alloc_check: tests/codegen/alloc_check.cpp linked against the bundled libpolicy.a;
+#   WORK/alloc_check_small against small-rt's.
 set -euo pipefail
 loopvla="$1"; cxx="$2"; work="$3"; data="$4"
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 rm -rf "$work" && mkdir -p "$work" && cd "$work"
+# The projects compile the same runtime sources: let ccache (when there is one) share them.
+if [ -z "${CMAKE_CXX_COMPILER_LAUNCHER:-}" ] && command -v ccache > /dev/null; then export CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi
 
 "$loopvla" synth --preset tiny --arch qwen3-vl --dtype bf16 --seed 7 -o bundled-hf > /dev/null
 "$loopvla" convert bundled-hf -o bundled-loop.safetensors --anchor-layers 1 --loop-layers 2 --iterations 4 --action-tokens 8 \
@@ -27,10 +32,15 @@ rm -rf "$work" && mkdir -p "$work" && cd "$work"
   --chunk 8 --action-dim 7 --sufficiency-tokens 3 --sufficiency-head mlp --mask structured --action-bidirectional --seed 11 > /dev/null
 "$loopvla" optimize small-loop.safetensors -o small-opt.safetensors --quantize int8 > /dev/null
 "$loopvla" build small-opt.safetensors -o small-rt --max-seq-len 256 > /dev/null
+"$loopvla" optimize small-loop.safetensors -o small-f32-opt.safetensors > /dev/null
+"$loopvla" build small-f32-opt.safetensors -o small-f32-rt --max-seq-len 256 > /dev/null
+"$loopvla" optimize small-loop.safetensors -o small-bf16-opt.safetensors --precision bf16 > /dev/null
+"$loopvla" build small-bf16-opt.safetensors -o small-bf16-rt --max-seq-len 256 > /dev/null
 
 "$loopvla" build "$data/hf-tiny/qwen2" -o qwen2-rt > /dev/null
 
 # A saved input file for the tests that run the policy program directly (verify writes it).
 "$loopvla" verify bundled-opt.safetensors bundled-rt --random-inputs --seed 1 --seq-len 40 --save-inputs inputs.safetensors > /dev/null
-"$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
-echo "built bundled-rt, bundled-int4-rt, small-rt, qwen2-rt and alloc_check in $work"
+"$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
+"$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I small-rt "$here/alloc_check.cpp" small-rt/build/libpolicy.a -o alloc_check_small
+echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt and the alloc checks in $work"
