@@ -8,6 +8,7 @@
 // offsets come from the memory plan; the loop below is the IR's loop, its break the halting rule
 // (runtime/halting.h). The C API around it is runtime/policy_api.cpp. Outputs are bit-identical to
 // `loopvla run` on the same model file.
+#include <algorithm>
 #include <cstring>
 #include <iterator>
 #include <memory>
@@ -21,6 +22,7 @@ namespace loopvla::policy {
 namespace {
 
 namespace k = kernels;
+[[maybe_unused]] constexpr k::Mode kFast = k::Mode::kFast;  // generated code never runs the reference kernels
 
 constexpr int64_t kMaxSeq = 1024;  // S bound
 constexpr int64_t kIterations = 4;  // N: the loop's bound
@@ -148,10 +150,11 @@ struct Weights {
 
 const float* floats_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const float*>(payload + offset); }
 [[maybe_unused]] const uint8_t* bytes_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const uint8_t*>(payload + offset); }
+[[maybe_unused]] const uint16_t* bf16_at(const std::byte* payload, int64_t offset) { return reinterpret_cast<const uint16_t*>(payload + offset); }
 float* f32(std::byte* arena, int64_t offset) { return reinterpret_cast<float*>(arena + offset); }
 [[maybe_unused]] int64_t* i64(std::byte* arena, int64_t offset) { return reinterpret_cast<int64_t*>(arena + offset); }
 
-void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, [[maybe_unused]] float* panel_scratch, Weights& w) {
+void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, Weights& w) {
   w.constants_heads_sufficiency_loop_pe = floats_at(payload, 0);
   w.constants_rope0_sin = floats_at(payload, 1024);
   w.constants_rope0_cos = floats_at(payload, 33792);
@@ -227,11 +230,26 @@ void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, [[m
   w.heads_sufficiency_fc2_weight.packed = floats_at(payload, 907840);
 }
 
-// An open model: the runtime's buffers (policy_handle) and this model's weights in the mapped file.
+// The threaded kernels' scratch at S = kMaxSeq for a pool of `threads` (policy_open sizes it once).
+int64_t context_scratch_floats([[maybe_unused]] int threads) {
+  return std::max<int64_t>({
+      k::linear_context_scratch_floats(1024, 64, threads),  // layers.0.attn.qkv
+      k::attention_context_scratch_floats(1024, 16, threads),  // layers.0.attn.sdpa
+      k::gate_up_swiglu_context_scratch_floats(1024, 64, 128, threads),  // layers.0.mlp.gate_up_swiglu
+      k::linear_context_scratch_floats(1024, 128, threads),  // layers.0.mlp.down
+      k::linear_context_scratch_floats(8, 64, threads),  // heads.action.in_proj
+      k::linear_context_scratch_floats(8, 128, threads),  // heads.action.blocks.0.proj
+      k::linear_context_scratch_floats(3, 64, threads),  // heads.sufficiency.layers.0.q_proj
+      k::attention_context_scratch_floats(8, 16, threads),  // heads.sufficiency.layers.0.cross_attn
+      k::linear_context_scratch_floats(1, 64, threads),  // heads.sufficiency.fc1
+      k::linear_context_scratch_floats(1, 16, threads),  // heads.sufficiency.fc2
+  });
+}
+
+// An open model: the runtime's buffers and thread pool (policy_handle) and this model's weights in
+// the mapped file.
 struct Model final : policy_handle {
-  explicit Model(const char* weights_path) : policy_handle(weights_path, kModel) {
-    bind_weights(file.payload(), decoded.data(), panel_scratch.data(), w);
-  }
+  Model(const char* weights_path, int threads) : policy_handle(weights_path, threads, kModel) { bind_weights(file.payload(), decoded.data(), w); }
   Weights w;
 };
 
@@ -241,23 +259,24 @@ const ModelInfo kModel = {
     .max_seq_len = kMaxSeq,
     .iterations = kIterations,
     .default_recipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.68},
-    .layout_hash = 0x48ad4ca4dc86ac29ull,  // of the packed weights' table bind_weights reads
+    .layout_hash = 0x09a91a036c710c82ull,  // of the packed weights' table bind_weights reads
     .arena_bytes = 2106496,  // the memory plan at S = kMaxSeq
-    .scratch_floats = 17408,
+    .scratch_floats = 16384,  // single-threaded kernels
+    .context_scratch_floats = context_scratch_floats,  // threaded kernels, for the pool made at open
     .decoded_floats = 0,  // quantized weights read as floats, decoded at open
-    .panel_scratch_floats = 0,  // quantized linears' dequantized panels
     .inputs = kInputs,
     .outputs = kOutputs,
 };
 
-std::unique_ptr<policy_handle> open_model(const char* weights_path) { return std::make_unique<Model>(weights_path); }
+std::unique_ptr<policy_handle> open_model(const char* weights_path, int threads) { return std::make_unique<Model>(weights_path, threads); }
 
 int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] const HaltingRecipe& recipe, policy_outputs& out) {
   Model& h = static_cast<Model&>(handle);
   const Weights& w = h.w;
   const int64_t S = in.seq_len;
   std::byte* const arena = h.arena;
-  [[maybe_unused]] float* const scratch = h.scratch.data();
+  [[maybe_unused]] float* const scratch = h.scratch;
+  [[maybe_unused]] const k::ExecContext& ctx = h.context;  // the handle's pool and scratch: the threaded kernels
 
   // Embeddings: each token's row of the table
   if (int64_t bad = 0; !k::ids_in_range(in.input_ids, S, kVocab, &bad)) {
@@ -290,7 +309,7 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
   float* const layers_0_attn_norm = f32(arena, 786432);  // f32[S, 64]
   k::rms_norm(place_sufficiency, S, kHidden, w.model_layers_0_input_layernorm_weight, 1e-06, layers_0_attn_norm);
   float* const layers_0_attn_qkv = f32(arena, 0);  // f32[S, 128]
-  k::linear(layers_0_attn_norm, S, kHidden, w.layers_0_attn_qkv_fused_weight, kQkvDim, nullptr, layers_0_attn_qkv);
+  k::linear(kFast, layers_0_attn_norm, S, kHidden, w.layers_0_attn_qkv_fused_weight, kQkvDim, nullptr, layers_0_attn_qkv, ctx);
   float* const layers_0_attn_q = f32(arena, 786432);  // f32[S, 64]
   k::slice_cols(layers_0_attn_qkv, S, kQkvDim, 0, kQDim, layers_0_attn_q);
   float* const layers_0_attn_k = f32(arena, 1048576);  // f32[S, 32]
@@ -309,18 +328,18 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
   float* const layers_0_attn_k_rope = f32(arena, 917504);  // f32[S, 2, 16]
   k::rope(kRope0, layers_0_attn_k_norm, in.position_ids, S, kKvHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_0_attn_k_rope);
   float* const layers_0_attn_sdpa = f32(arena, 0);  // f32[S, 4, 16]
-  k::attention(layers_0_attn_q_rope, layers_0_attn_k_rope, layers_0_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
-               {k::MaskKind::kStructured, place_token_types, false}, layers_0_attn_sdpa, scratch);
+  k::attention(kFast, layers_0_attn_q_rope, layers_0_attn_k_rope, layers_0_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
+               {k::MaskKind::kStructured, place_token_types, false}, layers_0_attn_sdpa, ctx);
   const float* const layers_0_attn_merge = layers_0_attn_sdpa;  // f32[S, 64]
   float* const layers_0_attn_o = f32(arena, 262144);  // f32[S, 64]
-  k::linear(layers_0_attn_merge, S, kHidden, w.model_layers_0_self_attn_o_proj_weight, kHidden, nullptr, layers_0_attn_o);
+  k::linear(kFast, layers_0_attn_merge, S, kHidden, w.model_layers_0_self_attn_o_proj_weight, kHidden, nullptr, layers_0_attn_o, ctx);
   float* const layers_0_attn_residual = f32(arena, 786432);  // f32[S, 64]
   float* const layers_0_mlp_norm = f32(arena, 1048576);  // f32[S, 64]
   k::add_rms_norm(place_sufficiency, layers_0_attn_o, S, kHidden, w.model_layers_0_post_attention_layernorm_weight, 1e-06, layers_0_attn_residual, layers_0_mlp_norm);
   float* const layers_0_mlp_gate_up_swiglu = f32(arena, 0);  // f32[S, 128]
-  k::gate_up_swiglu(layers_0_mlp_norm, S, kHidden, w.layers_0_mlp_gate_up_fused_weight, kFfn, nullptr, scratch, layers_0_mlp_gate_up_swiglu);
+  k::gate_up_swiglu(kFast, layers_0_mlp_norm, S, kHidden, w.layers_0_mlp_gate_up_fused_weight, kFfn, nullptr, layers_0_mlp_gate_up_swiglu, ctx);
   float* const layers_0_mlp_down = f32(arena, 524288);  // f32[S, 64]
-  k::linear(layers_0_mlp_gate_up_swiglu, S, kFfn, w.model_layers_0_mlp_down_proj_weight, kHidden, nullptr, layers_0_mlp_down);
+  k::linear(kFast, layers_0_mlp_gate_up_swiglu, S, kFfn, w.model_layers_0_mlp_down_proj_weight, kHidden, nullptr, layers_0_mlp_down, ctx);
   float* const layers_0_out = f32(arena, 0);  // f32[S, 64]
   k::add(layers_0_attn_residual, layers_0_mlp_down, layers_0_out, S * kHidden);
 
@@ -338,7 +357,7 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const layers_1_attn_norm = f32(arena, 786432);  // f32[S, 64]
     k::rms_norm(loop_state, S, kHidden, w.model_layers_1_input_layernorm_weight, 1e-06, layers_1_attn_norm);
     float* const layers_1_attn_qkv = f32(arena, 0);  // f32[S, 128]
-    k::linear(layers_1_attn_norm, S, kHidden, w.layers_1_attn_qkv_fused_weight, kQkvDim, nullptr, layers_1_attn_qkv);
+    k::linear(kFast, layers_1_attn_norm, S, kHidden, w.layers_1_attn_qkv_fused_weight, kQkvDim, nullptr, layers_1_attn_qkv, ctx);
     float* const layers_1_attn_q = f32(arena, 786432);  // f32[S, 64]
     k::slice_cols(layers_1_attn_qkv, S, kQkvDim, 0, kQDim, layers_1_attn_q);
     float* const layers_1_attn_k = f32(arena, 1048576);  // f32[S, 32]
@@ -357,25 +376,25 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const layers_1_attn_k_rope = f32(arena, 917504);  // f32[S, 2, 16]
     k::rope(kRope0, layers_1_attn_k_norm, in.position_ids, S, kKvHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_1_attn_k_rope);
     float* const layers_1_attn_sdpa = f32(arena, 0);  // f32[S, 4, 16]
-    k::attention(layers_1_attn_q_rope, layers_1_attn_k_rope, layers_1_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
-                 {k::MaskKind::kStructured, place_token_types, false}, layers_1_attn_sdpa, scratch);
+    k::attention(kFast, layers_1_attn_q_rope, layers_1_attn_k_rope, layers_1_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
+                 {k::MaskKind::kStructured, place_token_types, false}, layers_1_attn_sdpa, ctx);
     const float* const layers_1_attn_merge = layers_1_attn_sdpa;  // f32[S, 64]
     float* const layers_1_attn_o = f32(arena, 262144);  // f32[S, 64]
-    k::linear(layers_1_attn_merge, S, kHidden, w.model_layers_1_self_attn_o_proj_weight, kHidden, nullptr, layers_1_attn_o);
+    k::linear(kFast, layers_1_attn_merge, S, kHidden, w.model_layers_1_self_attn_o_proj_weight, kHidden, nullptr, layers_1_attn_o, ctx);
     float* const layers_1_attn_residual = f32(arena, 786432);  // f32[S, 64]
     float* const layers_1_mlp_norm = f32(arena, 1048576);  // f32[S, 64]
     k::add_rms_norm(loop_state, layers_1_attn_o, S, kHidden, w.model_layers_1_post_attention_layernorm_weight, 1e-06, layers_1_attn_residual, layers_1_mlp_norm);
     float* const layers_1_mlp_gate_up_swiglu = f32(arena, 0);  // f32[S, 128]
-    k::gate_up_swiglu(layers_1_mlp_norm, S, kHidden, w.layers_1_mlp_gate_up_fused_weight, kFfn, nullptr, scratch, layers_1_mlp_gate_up_swiglu);
+    k::gate_up_swiglu(kFast, layers_1_mlp_norm, S, kHidden, w.layers_1_mlp_gate_up_fused_weight, kFfn, nullptr, layers_1_mlp_gate_up_swiglu, ctx);
     float* const layers_1_mlp_down = f32(arena, 1048576);  // f32[S, 64]
-    k::linear(layers_1_mlp_gate_up_swiglu, S, kFfn, w.model_layers_1_mlp_down_proj_weight, kHidden, nullptr, layers_1_mlp_down);
+    k::linear(kFast, layers_1_mlp_gate_up_swiglu, S, kFfn, w.model_layers_1_mlp_down_proj_weight, kHidden, nullptr, layers_1_mlp_down, ctx);
     float* const layers_1_out = f32(arena, 1310720);  // f32[S, 64]
     float* const layers_2_attn_norm = f32(arena, 1572864);  // f32[S, 64]
     k::add_rms_norm(layers_1_attn_residual, layers_1_mlp_down, S, kHidden, w.model_layers_2_input_layernorm_weight, 1e-06, layers_1_out, layers_2_attn_norm);
 
     // Shared layer 2 (the loop block: the same weights every iteration)
     float* const layers_2_attn_qkv = f32(arena, 0);  // f32[S, 128]
-    k::linear(layers_2_attn_norm, S, kHidden, w.layers_2_attn_qkv_fused_weight, kQkvDim, nullptr, layers_2_attn_qkv);
+    k::linear(kFast, layers_2_attn_norm, S, kHidden, w.layers_2_attn_qkv_fused_weight, kQkvDim, nullptr, layers_2_attn_qkv, ctx);
     float* const layers_2_attn_q = f32(arena, 786432);  // f32[S, 64]
     k::slice_cols(layers_2_attn_qkv, S, kQkvDim, 0, kQDim, layers_2_attn_q);
     float* const layers_2_attn_k = f32(arena, 1048576);  // f32[S, 32]
@@ -394,18 +413,18 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const layers_2_attn_k_rope = f32(arena, 917504);  // f32[S, 2, 16]
     k::rope(kRope0, layers_2_attn_k_norm, in.position_ids, S, kKvHeads, w.constants_rope0_cos, w.constants_rope0_sin, kRopeTableRows, scratch, layers_2_attn_k_rope);
     float* const layers_2_attn_sdpa = f32(arena, 0);  // f32[S, 4, 16]
-    k::attention(layers_2_attn_q_rope, layers_2_attn_k_rope, layers_2_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
-                 {k::MaskKind::kStructured, place_token_types, false}, layers_2_attn_sdpa, scratch);
+    k::attention(kFast, layers_2_attn_q_rope, layers_2_attn_k_rope, layers_2_attn_v_heads, S, S, kHeads, kKvHeads, kHeadDim, kHeadDim, 0.25f,
+                 {k::MaskKind::kStructured, place_token_types, false}, layers_2_attn_sdpa, ctx);
     const float* const layers_2_attn_merge = layers_2_attn_sdpa;  // f32[S, 64]
     float* const layers_2_attn_o = f32(arena, 262144);  // f32[S, 64]
-    k::linear(layers_2_attn_merge, S, kHidden, w.model_layers_2_self_attn_o_proj_weight, kHidden, nullptr, layers_2_attn_o);
+    k::linear(kFast, layers_2_attn_merge, S, kHidden, w.model_layers_2_self_attn_o_proj_weight, kHidden, nullptr, layers_2_attn_o, ctx);
     float* const layers_2_attn_residual = f32(arena, 786432);  // f32[S, 64]
     float* const layers_2_mlp_norm = f32(arena, 1048576);  // f32[S, 64]
     k::add_rms_norm(layers_1_out, layers_2_attn_o, S, kHidden, w.model_layers_2_post_attention_layernorm_weight, 1e-06, layers_2_attn_residual, layers_2_mlp_norm);
     float* const layers_2_mlp_gate_up_swiglu = f32(arena, 0);  // f32[S, 128]
-    k::gate_up_swiglu(layers_2_mlp_norm, S, kHidden, w.layers_2_mlp_gate_up_fused_weight, kFfn, nullptr, scratch, layers_2_mlp_gate_up_swiglu);
+    k::gate_up_swiglu(kFast, layers_2_mlp_norm, S, kHidden, w.layers_2_mlp_gate_up_fused_weight, kFfn, nullptr, layers_2_mlp_gate_up_swiglu, ctx);
     float* const layers_2_mlp_down = f32(arena, 1048576);  // f32[S, 64]
-    k::linear(layers_2_mlp_gate_up_swiglu, S, kFfn, w.model_layers_2_mlp_down_proj_weight, kHidden, nullptr, layers_2_mlp_down);
+    k::linear(kFast, layers_2_mlp_gate_up_swiglu, S, kFfn, w.model_layers_2_mlp_down_proj_weight, kHidden, nullptr, layers_2_mlp_down, ctx);
     float* const layers_2_out = f32(arena, 0);  // f32[S, 64]
     float* const heads_final_norm = f32(arena, 262144);  // f32[S, 64]
     k::add_rms_norm(layers_2_attn_residual, layers_2_mlp_down, S, kHidden, w.model_norm_weight, 1e-06, layers_2_out, heads_final_norm);
@@ -420,13 +439,13 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const heads_action_in_norm = f32(arena, 266240);  // f32[8, 64]
     k::layer_norm(heads_action_tokens, kActionTokens, kHidden, w.heads_action_in_norm_weight, w.heads_action_in_norm_bias, 1e-05, heads_action_in_norm);
     float* const heads_action_in_proj = f32(arena, 262144);  // f32[8, 128]
-    k::linear(heads_action_in_norm, kActionTokens, kHidden, w.heads_action_in_proj_weight, kActionWidth, w.heads_action_in_proj_bias, heads_action_in_proj);
+    k::linear(kFast, heads_action_in_norm, kActionTokens, kHidden, w.heads_action_in_proj_weight, kActionWidth, w.heads_action_in_proj_bias, heads_action_in_proj, ctx);
     float* const heads_action_in_relu = f32(arena, 266240);  // f32[8, 128]
     k::relu(heads_action_in_proj, heads_action_in_relu, kActionTokens * kActionWidth);
     float* const heads_action_blocks_0_norm = f32(arena, 262144);  // f32[8, 128]
     k::layer_norm(heads_action_in_relu, kActionTokens, kActionWidth, w.heads_action_blocks_0_norm_weight, w.heads_action_blocks_0_norm_bias, 1e-05, heads_action_blocks_0_norm);
     float* const heads_action_blocks_0_proj = f32(arena, 270336);  // f32[8, 128]
-    k::linear(heads_action_blocks_0_norm, kActionTokens, kActionWidth, w.heads_action_blocks_0_proj_weight, kActionWidth, w.heads_action_blocks_0_proj_bias, heads_action_blocks_0_proj);
+    k::linear(kFast, heads_action_blocks_0_norm, kActionTokens, kActionWidth, w.heads_action_blocks_0_proj_weight, kActionWidth, w.heads_action_blocks_0_proj_bias, heads_action_blocks_0_proj, ctx);
     float* const heads_action_blocks_0_relu = f32(arena, 262144);  // f32[8, 128]
     k::relu(heads_action_blocks_0_proj, heads_action_blocks_0_relu, kActionTokens * kActionWidth);
     float* const heads_action_blocks_0_residual = f32(arena, 270336);  // f32[8, 128]
@@ -434,7 +453,7 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const heads_action_blocks_1_norm = f32(arena, 262144);  // f32[8, 128]
     k::layer_norm(heads_action_blocks_0_residual, kActionTokens, kActionWidth, w.heads_action_blocks_1_norm_weight, w.heads_action_blocks_1_norm_bias, 1e-05, heads_action_blocks_1_norm);
     float* const heads_action_blocks_1_proj = f32(arena, 266240);  // f32[8, 128]
-    k::linear(heads_action_blocks_1_norm, kActionTokens, kActionWidth, w.heads_action_blocks_1_proj_weight, kActionWidth, w.heads_action_blocks_1_proj_bias, heads_action_blocks_1_proj);
+    k::linear(kFast, heads_action_blocks_1_norm, kActionTokens, kActionWidth, w.heads_action_blocks_1_proj_weight, kActionWidth, w.heads_action_blocks_1_proj_bias, heads_action_blocks_1_proj, ctx);
     float* const heads_action_blocks_1_relu = f32(arena, 262144);  // f32[8, 128]
     k::relu(heads_action_blocks_1_proj, heads_action_blocks_1_relu, kActionTokens * kActionWidth);
     float* const heads_action_blocks_1_residual = f32(arena, 266240);  // f32[8, 128]
@@ -442,7 +461,7 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const heads_action_out_norm = f32(arena, 262144);  // f32[8, 128]
     k::layer_norm(heads_action_blocks_1_residual, kActionTokens, kActionWidth, w.heads_action_out_norm_weight, w.heads_action_out_norm_bias, 1e-05, heads_action_out_norm);
     float* const heads_action_out_proj = f32(arena, 268544);  // f32[8, 7]
-    k::linear(heads_action_out_norm, kActionTokens, kActionWidth, w.heads_action_out_proj_weight, kActionDim, w.heads_action_out_proj_bias, heads_action_out_proj);
+    k::linear(kFast, heads_action_out_norm, kActionTokens, kActionWidth, w.heads_action_out_proj_weight, kActionDim, w.heads_action_out_proj_bias, heads_action_out_proj, ctx);
 
     // Sufficiency head: -> this iteration's halting score s(n)
     const float* const heads_sufficiency_loop_pe = w.constants_heads_sufficiency_loop_pe + it * kHidden;  // f32[64]
@@ -451,39 +470,39 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const heads_sufficiency_layers_0_norm = f32(arena, 262144);  // f32[3, 64]
     k::layer_norm(heads_sufficiency_with_pe, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_norm_weight, w.heads_sufficiency_layers_0_norm_bias, 1e-05, heads_sufficiency_layers_0_norm);
     float* const heads_sufficiency_layers_0_q_proj = f32(arena, 267008);  // f32[3, 64]
-    k::linear(heads_sufficiency_layers_0_norm, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_q_proj_weight, kHidden, w.heads_sufficiency_layers_0_q_proj_bias, heads_sufficiency_layers_0_q_proj);
+    k::linear(kFast, heads_sufficiency_layers_0_norm, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_q_proj_weight, kHidden, w.heads_sufficiency_layers_0_q_proj_bias, heads_sufficiency_layers_0_q_proj, ctx);
     const float* const heads_sufficiency_layers_0_q_heads = heads_sufficiency_layers_0_q_proj;  // f32[3, 4, 16]
     float* const heads_sufficiency_layers_0_k_proj = f32(arena, 262144);  // f32[8, 64]
-    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_0_k_proj_weight, kHidden, w.heads_sufficiency_layers_0_k_proj_bias, heads_sufficiency_layers_0_k_proj);
+    k::linear(kFast, heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_0_k_proj_weight, kHidden, w.heads_sufficiency_layers_0_k_proj_bias, heads_sufficiency_layers_0_k_proj, ctx);
     const float* const heads_sufficiency_layers_0_k_heads = heads_sufficiency_layers_0_k_proj;  // f32[8, 4, 16]
     float* const heads_sufficiency_layers_0_v_proj = f32(arena, 264192);  // f32[8, 64]
-    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_0_v_proj_weight, kHidden, w.heads_sufficiency_layers_0_v_proj_bias, heads_sufficiency_layers_0_v_proj);
+    k::linear(kFast, heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_0_v_proj_weight, kHidden, w.heads_sufficiency_layers_0_v_proj_bias, heads_sufficiency_layers_0_v_proj, ctx);
     const float* const heads_sufficiency_layers_0_v_heads = heads_sufficiency_layers_0_v_proj;  // f32[8, 4, 16]
     float* const heads_sufficiency_layers_0_cross_attn = f32(arena, 267776);  // f32[3, 4, 16]
-    k::attention(heads_sufficiency_layers_0_q_heads, heads_sufficiency_layers_0_k_heads, heads_sufficiency_layers_0_v_heads, kSufficiencyTokens, kActionTokens, kSufficiencyHeads, kSufficiencyHeads, kSufficiencyHeadDim, kSufficiencyHeadDim, 0.25f,
-                 {k::MaskKind::kNone, nullptr, false}, heads_sufficiency_layers_0_cross_attn, scratch);
+    k::attention(kFast, heads_sufficiency_layers_0_q_heads, heads_sufficiency_layers_0_k_heads, heads_sufficiency_layers_0_v_heads, kSufficiencyTokens, kActionTokens, kSufficiencyHeads, kSufficiencyHeads, kSufficiencyHeadDim, kSufficiencyHeadDim, 0.25f,
+                 {k::MaskKind::kNone, nullptr, false}, heads_sufficiency_layers_0_cross_attn, ctx);
     const float* const heads_sufficiency_layers_0_merge = heads_sufficiency_layers_0_cross_attn;  // f32[3, 64]
     float* const heads_sufficiency_layers_0_o_proj = f32(arena, 262144);  // f32[3, 64]
-    k::linear(heads_sufficiency_layers_0_merge, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_o_proj_weight, kHidden, w.heads_sufficiency_layers_0_o_proj_bias, heads_sufficiency_layers_0_o_proj);
+    k::linear(kFast, heads_sufficiency_layers_0_merge, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_0_o_proj_weight, kHidden, w.heads_sufficiency_layers_0_o_proj_bias, heads_sufficiency_layers_0_o_proj, ctx);
     float* const heads_sufficiency_layers_0_residual = f32(arena, 267008);  // f32[3, 64]
     k::add(heads_sufficiency_with_pe, heads_sufficiency_layers_0_o_proj, heads_sufficiency_layers_0_residual, kSufficiencyTokens * kHidden);
     float* const heads_sufficiency_layers_1_norm = f32(arena, 262144);  // f32[3, 64]
     k::layer_norm(heads_sufficiency_layers_0_residual, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_norm_weight, w.heads_sufficiency_layers_1_norm_bias, 1e-05, heads_sufficiency_layers_1_norm);
     float* const heads_sufficiency_layers_1_q_proj = f32(arena, 266240);  // f32[3, 64]
-    k::linear(heads_sufficiency_layers_1_norm, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_q_proj_weight, kHidden, w.heads_sufficiency_layers_1_q_proj_bias, heads_sufficiency_layers_1_q_proj);
+    k::linear(kFast, heads_sufficiency_layers_1_norm, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_q_proj_weight, kHidden, w.heads_sufficiency_layers_1_q_proj_bias, heads_sufficiency_layers_1_q_proj, ctx);
     const float* const heads_sufficiency_layers_1_q_heads = heads_sufficiency_layers_1_q_proj;  // f32[3, 4, 16]
     float* const heads_sufficiency_layers_1_k_proj = f32(arena, 262144);  // f32[8, 64]
-    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_1_k_proj_weight, kHidden, w.heads_sufficiency_layers_1_k_proj_bias, heads_sufficiency_layers_1_k_proj);
+    k::linear(kFast, heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_1_k_proj_weight, kHidden, w.heads_sufficiency_layers_1_k_proj_bias, heads_sufficiency_layers_1_k_proj, ctx);
     const float* const heads_sufficiency_layers_1_k_heads = heads_sufficiency_layers_1_k_proj;  // f32[8, 4, 16]
     float* const heads_sufficiency_layers_1_v_proj = f32(arena, 264192);  // f32[8, 64]
-    k::linear(heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_1_v_proj_weight, kHidden, w.heads_sufficiency_layers_1_v_proj_bias, heads_sufficiency_layers_1_v_proj);
+    k::linear(kFast, heads_action_tokens, kActionTokens, kHidden, w.heads_sufficiency_layers_1_v_proj_weight, kHidden, w.heads_sufficiency_layers_1_v_proj_bias, heads_sufficiency_layers_1_v_proj, ctx);
     const float* const heads_sufficiency_layers_1_v_heads = heads_sufficiency_layers_1_v_proj;  // f32[8, 4, 16]
     float* const heads_sufficiency_layers_1_cross_attn = f32(arena, 267776);  // f32[3, 4, 16]
-    k::attention(heads_sufficiency_layers_1_q_heads, heads_sufficiency_layers_1_k_heads, heads_sufficiency_layers_1_v_heads, kSufficiencyTokens, kActionTokens, kSufficiencyHeads, kSufficiencyHeads, kSufficiencyHeadDim, kSufficiencyHeadDim, 0.25f,
-                 {k::MaskKind::kNone, nullptr, false}, heads_sufficiency_layers_1_cross_attn, scratch);
+    k::attention(kFast, heads_sufficiency_layers_1_q_heads, heads_sufficiency_layers_1_k_heads, heads_sufficiency_layers_1_v_heads, kSufficiencyTokens, kActionTokens, kSufficiencyHeads, kSufficiencyHeads, kSufficiencyHeadDim, kSufficiencyHeadDim, 0.25f,
+                 {k::MaskKind::kNone, nullptr, false}, heads_sufficiency_layers_1_cross_attn, ctx);
     const float* const heads_sufficiency_layers_1_merge = heads_sufficiency_layers_1_cross_attn;  // f32[3, 64]
     float* const heads_sufficiency_layers_1_o_proj = f32(arena, 262144);  // f32[3, 64]
-    k::linear(heads_sufficiency_layers_1_merge, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_o_proj_weight, kHidden, w.heads_sufficiency_layers_1_o_proj_bias, heads_sufficiency_layers_1_o_proj);
+    k::linear(kFast, heads_sufficiency_layers_1_merge, kSufficiencyTokens, kHidden, w.heads_sufficiency_layers_1_o_proj_weight, kHidden, w.heads_sufficiency_layers_1_o_proj_bias, heads_sufficiency_layers_1_o_proj, ctx);
     float* const heads_sufficiency_layers_1_residual = f32(arena, 262912);  // f32[3, 64]
     k::add(heads_sufficiency_layers_0_residual, heads_sufficiency_layers_1_o_proj, heads_sufficiency_layers_1_residual, kSufficiencyTokens * kHidden);
     float* const heads_sufficiency_pool = f32(arena, 262144);  // f32[64]
@@ -491,11 +510,11 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     float* const heads_sufficiency_out_norm = f32(arena, 262400);  // f32[64]
     k::layer_norm(heads_sufficiency_pool, 1, kHidden, w.heads_sufficiency_out_norm_weight, w.heads_sufficiency_out_norm_bias, 1e-05, heads_sufficiency_out_norm);
     float* const heads_sufficiency_fc1 = f32(arena, 262144);  // f32[16]
-    k::linear(heads_sufficiency_out_norm, 1, kHidden, w.heads_sufficiency_fc1_weight, 16, w.heads_sufficiency_fc1_bias, heads_sufficiency_fc1);
+    k::linear(kFast, heads_sufficiency_out_norm, 1, kHidden, w.heads_sufficiency_fc1_weight, 16, w.heads_sufficiency_fc1_bias, heads_sufficiency_fc1, ctx);
     float* const heads_sufficiency_relu = f32(arena, 262208);  // f32[16]
     k::relu(heads_sufficiency_fc1, heads_sufficiency_relu, 16);
     float* const heads_sufficiency_fc2 = f32(arena, 262144);  // f32[1]
-    k::linear(heads_sufficiency_relu, 1, 16, w.heads_sufficiency_fc2_weight, 1, w.heads_sufficiency_fc2_bias, heads_sufficiency_fc2);
+    k::linear(kFast, heads_sufficiency_relu, 1, 16, w.heads_sufficiency_fc2_weight, 1, w.heads_sufficiency_fc2_bias, heads_sufficiency_fc2, ctx);
     const float* const heads_sufficiency_logit = heads_sufficiency_fc2;  // f32[]
     float* const heads_sufficiency_score = f32(arena, 262208);  // f32[]
     k::sigmoid(heads_sufficiency_logit, heads_sufficiency_score, 1);
