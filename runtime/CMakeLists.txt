@@ -13,6 +13,13 @@ target_link_libraries(loopvla_runtime PUBLIC Threads::Threads)
 add_library(loopvla_runtime_io ${LOOPVLA_RUNTIME_IO_SOURCES})
 target_link_libraries(loopvla_runtime_io PUBLIC loopvla_runtime nlohmann_json::nlohmann_json)
 
+# The tokenizer: PCRE2 runs the split regex, utf8proc does NFC (scripts/setup.sh installs both).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LOOPVLA_PCRE2 REQUIRED IMPORTED_TARGET libpcre2-8)
+pkg_check_modules(LOOPVLA_UTF8PROC REQUIRED IMPORTED_TARGET libutf8proc)
+add_library(loopvla_tokenizer ${LOOPVLA_RUNTIME_TOKENIZER_SOURCES})
+target_link_libraries(loopvla_tokenizer PUBLIC loopvla_runtime_io PRIVATE PkgConfig::LOOPVLA_PCRE2 PkgConfig::LOOPVLA_UTF8PROC)
+
 # Kernel arithmetic must not depend on the build type: generated runtimes compile these same files
 # with these same options (codegen/project.cpp), and the interpreter and the generated binary must
 # agree bit for bit. -O3 and explicit contraction fix where fused multiply-adds appear.

@@ -44,6 +44,25 @@ set(LOOPVLA_RUNTIME_IO_SOURCES
   io/tensor_io.cpp
   io/utf8.cpp
 )
+# Text to token ids (Qwen byte-level BPE) and the Qwen3-VL prompt. Needs PCRE2 and utf8proc, so
+# it is its own library (loopvla_tokenizer); generated projects do not compile it yet.
+set(LOOPVLA_RUNTIME_TOKENIZER_SOURCES
+  tokenizer/bpe.cpp
+  tokenizer/byte_level.cpp
+  tokenizer/json_scan.cpp
+  tokenizer/qwen3_vl_prompt.cpp
+  tokenizer/split_regex.cpp
+  tokenizer/tokenizer.cpp
+  tokenizer/tokenizer_load.cpp
+)
+set(LOOPVLA_RUNTIME_TOKENIZER_HEADERS
+  tokenizer/bpe.h
+  tokenizer/byte_level.h
+  tokenizer/json_scan.h
+  tokenizer/qwen3_vl_prompt.h
+  tokenizer/split_regex.h
+  tokenizer/tokenizer.h
+)
 # The generated policy program's main (built only in generated projects).
 set(LOOPVLA_RUNTIME_PROGRAM_SOURCES
   policy_main.cpp

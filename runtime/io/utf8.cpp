@@ -29,4 +29,54 @@ std::optional<size_t> first_invalid_utf8(std::string_view text) {
   return std::nullopt;
 }
 
+namespace {
+
+// Length of the valid sequence starting at s[0] (1..4), or minus the length of its maximal
+// invalid subpart (-1..-3): the lead and the continuation bytes that were still acceptable.
+int utf8_sequence(const uint8_t* s, size_t available) {
+  const uint8_t lead = s[0];
+  if (lead < 0x80) return 1;
+  int length;
+  uint8_t low = 0x80, high = 0xbf;  // the range allowed for the first continuation byte
+  if (lead >= 0xc2 && lead <= 0xdf) length = 2;
+  else if (lead >= 0xe0 && lead <= 0xef) {
+    length = 3;
+    if (lead == 0xe0) low = 0xa0;   // no overlong forms
+    if (lead == 0xed) high = 0x9f;  // no surrogates
+  } else if (lead >= 0xf0 && lead <= 0xf4) {
+    length = 4;
+    if (lead == 0xf0) low = 0x90;
+    if (lead == 0xf4) high = 0x8f;  // nothing above U+10FFFF
+  } else {
+    return -1;
+  }
+  for (int k = 1; k < length; ++k) {
+    if (static_cast<size_t>(k) >= available) return -k;
+    const uint8_t c = s[k];
+    const bool ok = k == 1 ? (c >= low && c <= high) : (c >= 0x80 && c <= 0xbf);
+    if (!ok) return -k;
+  }
+  return length;
+}
+
+}  // namespace
+
+std::string utf8_lossy(std::string_view bytes) {
+  const auto* s = reinterpret_cast<const uint8_t*>(bytes.data());
+  std::string out;
+  out.reserve(bytes.size());
+  size_t i = 0;
+  while (i < bytes.size()) {
+    const int n = utf8_sequence(s + i, bytes.size() - i);
+    if (n > 0) {
+      out.append(bytes.substr(i, static_cast<size_t>(n)));
+      i += static_cast<size_t>(n);
+    } else {
+      out += "\xEF\xBF\xBD";  // U+FFFD
+      i += static_cast<size_t>(-n);
+    }
+  }
+  return out;
+}
+
 }  // namespace loopvla
