@@ -19,3 +19,8 @@ endif()
 # The loopvla runner of bench/peers.sh (the peers themselves are built or installed by the script).
 add_executable(bench_peer_loopvla peers/loopvla_layer.cpp)
 target_link_libraries(bench_peer_loopvla PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter loopvla_passes)
+
+# The tokenizer on the real Qwen3 tokenizer.json (the test fixture).
+add_executable(bench_tokenizer bench_tokenizer.cpp)
+target_link_libraries(bench_tokenizer PRIVATE loopvla_tokenizer benchmark::benchmark)
+target_compile_definitions(bench_tokenizer PRIVATE LOOPVLA_TOKENIZER_DIR="${PROJECT_SOURCE_DIR}/tests/data/tokenizer-qwen3")

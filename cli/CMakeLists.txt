@@ -6,8 +6,9 @@ add_executable(loopvla
   cmd_optimize.cpp
   cmd_run.cpp
   cmd_synth.cpp
+  cmd_tokenize.cpp
   cmd_verify.cpp
   conversion_flags.cpp
   flag_lists.cpp
 )
-target_link_libraries(loopvla PRIVATE loopvla_pipeline loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify loopvla_codegen CLI11::CLI11)
+target_link_libraries(loopvla PRIVATE loopvla_pipeline loopvla_importer loopvla_passes loopvla_interpreter loopvla_verify loopvla_codegen loopvla_tokenizer CLI11::CLI11)

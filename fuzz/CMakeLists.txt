@@ -6,3 +6,7 @@ target_link_options(fuzz_safetensors PRIVATE -fsanitize=fuzzer)
 add_executable(fuzz_graph_text fuzz_graph_text.cpp)
 target_link_libraries(fuzz_graph_text PRIVATE loopvla_graph)
 target_link_options(fuzz_graph_text PRIVATE -fsanitize=fuzzer)
+
+add_executable(fuzz_tokenizer fuzz_tokenizer.cpp)
+target_link_libraries(fuzz_tokenizer PRIVATE loopvla_tokenizer)
+target_link_options(fuzz_tokenizer PRIVATE -fsanitize=fuzzer)

@@ -49,6 +49,7 @@ set(LOOPVLA_RUNTIME_IO_SOURCES
 set(LOOPVLA_RUNTIME_TOKENIZER_SOURCES
   tokenizer/bpe.cpp
   tokenizer/byte_level.cpp
+  tokenizer/flat_tables.cpp
   tokenizer/json_scan.cpp
   tokenizer/qwen3_vl_prompt.cpp
   tokenizer/split_regex.cpp
@@ -58,6 +59,7 @@ set(LOOPVLA_RUNTIME_TOKENIZER_SOURCES
 set(LOOPVLA_RUNTIME_TOKENIZER_HEADERS
   tokenizer/bpe.h
   tokenizer/byte_level.h
+  tokenizer/flat_tables.h
   tokenizer/json_scan.h
   tokenizer/qwen3_vl_prompt.h
   tokenizer/split_regex.h

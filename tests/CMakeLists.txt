@@ -25,6 +25,11 @@ loopvla_test(convert_test convert_test.cpp)
 loopvla_test(verify_test verify_test.cpp)
 loopvla_test(optimize_test optimize_test.cpp)
 loopvla_test(precision_test precision_test.cpp)
+# The tokenizer: Hugging Face's recorded ids, and properties checked against ICU (independent of
+# the utf8proc and PCRE2 tables the tokenizer itself uses).
+find_package(ICU REQUIRED COMPONENTS uc)
+loopvla_test(tokenizer_test tokenizer_test.cpp tokenizer_property_test.cpp tokenizer_prompt_test.cpp tokenizer_test_util.cpp)
+target_link_libraries(tokenizer_test PRIVATE loopvla_tokenizer ICU::uc)
 target_link_libraries(verify_test PRIVATE loopvla_verify)
 # The C API every generated runtime shares, compiled against a hand-written model (policy_api/).
 loopvla_test(policy_api_test policy_api_test.cpp ${LOOPVLA_RUNTIME_MODEL_API_SOURCES})
