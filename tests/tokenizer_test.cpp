@@ -60,7 +60,7 @@ TEST(Tokenizer, DecodesEveryCaseLikeHuggingFace) {
 
 TEST(Tokenizer, RefusesInvalidUtf8WithANamedError) {
   const Tokenizer& t = test::qwen3_tokenizer();
-  for (const std::string bad : {std::string("ab\xff"), std::string("\xc3"), std::string("x\xed\xa0\x80y"),
+  for (const std::string& bad : {std::string("ab\xff"), std::string("\xc3"), std::string("x\xed\xa0\x80y"),
                                 std::string("\xf4\x90\x80\x80"), std::string("\xc0\xaf")}) {
     try {
       t.encode(bad);
@@ -116,7 +116,7 @@ std::string load_error(const std::string& json) {
 }
 
 TEST(TokenizerLoad, ASmallTokenizerWorksInBothMergeSpellings) {
-  for (const std::string merges : {R"([["a", "b"]])", R"(["a b"])"}) {
+  for (const char* merges : {R"([["a", "b"]])", R"(["a b"])"}) {
     const Tokenizer t = Tokenizer::from_json(small_tokenizer_json("BPE", merges), "small.json");
     // GPT-2's split: "abc", " ab"; the one merge joins every "ab".
     EXPECT_EQ(t.encode("abc ab"), (std::vector<int32_t>{256, 'c', ' ', 256}));
@@ -171,7 +171,8 @@ TEST(TokenizerLoad, UnsupportedConfigurationsAreNamedErrors) {
   EXPECT_NE(load_error(small_tokenizer_json("WordPiece")).find("unsupported model type \"WordPiece\""), std::string::npos);
   EXPECT_NE(load_error(small_tokenizer_json("BPE", "[]", R"("ab": -4)")).find("outside"), std::string::npos);
   std::string no_bytes = small_tokenizer_json();
-  no_bytes.replace(no_bytes.find("\"a\": 97"), 7, "\"\\u4e00\": 97");
+  const std::string byte_a = "\"\\u0061\": 97";  // byte 97's entry, as small_tokenizer_json spells it
+  no_bytes.replace(no_bytes.find(byte_a), byte_a.size(), "\"\\u4e00\": 97");
   EXPECT_NE(load_error(no_bytes).find("no token for byte 97"), std::string::npos) << load_error(no_bytes);
   std::string lowercase = small_tokenizer_json();
   lowercase.replace(lowercase.find(R"({"type": "NFC"})"), 15, R"({"type": "Lowercase"})");
