@@ -7,6 +7,7 @@ packages=(
   libeigen3-dev libopencv-dev libpng-dev libceres-dev libsuitesparse-dev
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy python3-torch
+  libpcre2-dev libutf8proc-dev libicu-dev
 )
 
 missing=()
