@@ -1,8 +1,10 @@
+#include <cstdio>
 #include <iostream>
 #include <memory>
 
 #include "cli/commands.h"
 #include "pipeline/inspect.h"
+#include "runtime/error.h"
 
 namespace loopvla::cli {
 
@@ -12,6 +14,7 @@ Command add_inspect(CLI::App& app) {
     bool json = false;
     bool check_values = false;
     int64_t seq_len = 256;
+    std::string image_size = "256x256";
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand("inspect", "Show what a checkpoint directory or safetensors file holds");
@@ -19,8 +22,15 @@ Command add_inspect(CLI::App& app) {
   sub->add_flag("--json", args->json, "Print the report as JSON");
   sub->add_flag("--check-values", args->check_values, "Scan every tensor for NaN and infinity");
   sub->add_option("--seq-len", args->seq_len, "Loop models: control-step length for the FLOP counts")->capture_default_str();
+  sub->add_option("--image-size", args->image_size, "Vision towers: the image WxH their FLOPs are counted for")->capture_default_str();
   return [args] {
-    const auto report = inspect_path(args->path, InspectOptions{args->check_values, args->seq_len});
+    long long width = 0, height = 0;
+    int consumed = 0;
+    if (std::sscanf(args->image_size.c_str(), "%lldx%lld%n", &width, &height, &consumed) != 2 || consumed != static_cast<int>(args->image_size.size()) ||
+        width < 1 || height < 1) {
+      throw InputError("--image-size '" + args->image_size + "' is not WxH (e.g. 256x256)");
+    }
+    const auto report = inspect_path(args->path, InspectOptions{args->check_values, args->seq_len, static_cast<int64_t>(width), static_cast<int64_t>(height)});
     std::cout << (args->json ? report.dump(2) + "\n" : render_inspect_text(report));
     return 0;
   };

@@ -58,7 +58,6 @@ Command add_run(CLI::App& app) {
     if (args->inputs.empty() == args->tokens.empty()) throw InputError("give exactly one of --inputs and --tokens");
     if (!args->mark.empty() && args->mark != "all") throw InputError("--mark accepts only 'all'");
     if (args->kernels != "fast" && args->kernels != "reference") throw InputError("--kernels must be fast or reference");
-    const Graph graph = load_graph(args->model);
     std::map<std::string, HostTensor> inputs;
     if (!args->inputs.empty()) {
       inputs = read_tensor_file(args->inputs);
@@ -66,6 +65,11 @@ Command add_run(CLI::App& app) {
       const auto tokens = parse_int_list(args->tokens, "--tokens");
       inputs["input_ids"] = HostTensor::ints({static_cast<int64_t>(tokens.size())}, tokens);
     }
+    // An HF checkpoint's vision tower is built for the images given (image_grid_thw).
+    LoadOptions load;
+    if (inputs.count("pixel_values")) load.image_grids = image_grids_of(inputs);
+    if (inputs.count("pixel_values") && load.image_grids.empty()) throw InputError("pixel_values needs image_grid_thw [images, 3]");
+    const Graph graph = load_graph(args->model, load);
     complete_inputs(graph, inputs);
     RunOptions options;
     options.mode = args->kernels == "fast" ? kernels::Mode::kFast : kernels::Mode::kReference;

@@ -3,7 +3,36 @@
 #include "cli/flag_lists.h"
 #include "runtime/error.h"
 
+#include <algorithm>
+#include <cstdio>
+
 namespace loopvla::cli {
+
+namespace {
+
+// "1x16x16,1x8x12" -> grids; InputError naming the item that is not TxHxW.
+std::vector<ImageGrid> parse_image_grids(const std::string& text) {
+  std::vector<ImageGrid> grids;
+  if (text.empty()) return grids;
+  size_t start = 0;
+  while (start <= text.size()) {
+    const size_t end = std::min(text.find(',', start), text.size());
+    const std::string item = text.substr(start, end - start);
+    long long t = 0, h = 0, w = 0;
+    char x1 = 0, x2 = 0;
+    int consumed = 0;
+    if (std::sscanf(item.c_str(), "%lld%c%lld%c%lld%n", &t, &x1, &h, &x2, &w, &consumed) != 5 || x1 != 'x' || x2 != 'x' ||
+        consumed != static_cast<int>(item.size())) {
+      throw InputError("--image-grid: '" + item + "' is not TxHxW (e.g. 1x16x16)");
+    }
+    const ImageGrid g{static_cast<int64_t>(t), static_cast<int64_t>(h), static_cast<int64_t>(w)};
+    grids.push_back(g);
+    start = end + 1;
+  }
+  return grids;
+}
+
+}  // namespace
 
 void add_conversion_flags(CLI::App* sub, ConversionFlags& f) {
   LoopSpec& s = f.options.spec;
@@ -22,6 +51,7 @@ void add_conversion_flags(CLI::App* sub, ConversionFlags& f) {
   sub->add_option("--action-token-ids", f.action_ids, "placeholder ids for action tokens (default vocab-2)");
   sub->add_option("--sufficiency-token-ids", f.sufficiency_ids, "placeholder ids for sufficiency tokens (default vocab-1)");
   sub->add_option("--visual-tokens", s.visual_tokens, "image-pad tokens replaced by the visual_embeds input")->capture_default_str();
+  sub->add_option("--image-grid", f.image_grids, "Qwen3-VL: the images' grids as TxHxW in patches, comma-separated (the tower is built for them)");
   sub->add_option("--heads", f.heads, "trained heads (.safetensors, documented names)");
   sub->add_option("--seed", f.options.seed, "seed of the untrained head initialization")->capture_default_str();
   sub->add_flag("--no-heads", f.no_heads, "the loop without tokens or heads, for equivalence checks");
@@ -35,6 +65,7 @@ ConvertOptions conversion_options(const ConversionFlags& f) {
   if (!f.action_ids.empty()) spec.action_token_ids = parse_int_list(f.action_ids, "--action-token-ids");
   if (!f.sufficiency_ids.empty()) spec.sufficiency_token_ids = parse_int_list(f.sufficiency_ids, "--sufficiency-token-ids");
   options.heads_path = f.heads;
+  options.image_grids = parse_image_grids(f.image_grids);
   return options;
 }
 

@@ -12,7 +12,7 @@ namespace loopvla::cli {
 
 struct ConversionFlags {
   ConvertOptions options;
-  std::string heads, action_ids, sufficiency_ids;
+  std::string heads, action_ids, sufficiency_ids, image_grids;
   bool no_heads = false;
 };
 

@@ -44,6 +44,13 @@ enum class OpKind : uint8_t {
   kSelectRow,         // (stack[N,...], iteration[]) -> [...]: row iteration-1 (1-based)
   kAddRmsNorm,        // (a, b, gamma[D]) {eps} -> a + b; with its fused_norm, rms_norm(a + b) in the same pass
   kFusedNorm,         // (add_rms_norm) -> the normalized rows that add_rms_norm computed
+  // The Qwen3-VL vision tower (grids: flattened (t, h, w) per image, in patches; merge: spatial merge)
+  kVisionPosEmbed,    // (table[N,D]) {grids, merge} -> [patches,D]: the learned sqrt(N) x sqrt(N) grid bilinearly
+                      //   resampled (align corners) to each image, in merge-block order, repeated over t
+  kVisionRope,        // (x[patches,heads,hd]) {grids, merge, theta} -> 2-D rotate-half RoPE: (row, col) angles
+  kSegmentAttention,  // (q[R,H,D], k[R,H,D], v[R,H,D]) {scale, segments} -> [R,H,D]: bidirectional attention
+                      //   within each run of `segments` rows (one frame of one image), none across
+  kStack,             // (x0, x1, ...) same types -> [n, ...x0]
   // Structure
   kLoop,       // region op: (initial carried values) {bound, carried [, recipe, halting_index]}: the body
                //   runs `bound` times, or until the halting recipe stops it (s = yield operand halting_index)

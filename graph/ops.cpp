@@ -36,6 +36,9 @@ constexpr AttrSpec kLoop[] = {{"bound", kInt, kReq},          {"carried", kInt, 
                               {"recipe", kString, kOpt},      {"halting_index", kInt, kOpt},
                               {"action_index", kInt, kOpt},   {"sufficiency_head", kString, kOpt},
                               {"heads_use_final_norm", kInt, kOpt}};
+constexpr AttrSpec kVisionPosEmbed[] = {{"grids", kInts, kReq}, {"merge", kInt, kReq}};
+constexpr AttrSpec kVisionRope[] = {{"grids", kInts, kReq}, {"merge", kInt, kReq}, {"theta", kFloat, kReq}};
+constexpr AttrSpec kSegmentAttention[] = {{"scale", kFloat, kReq}, {"segments", kInts, kReq}};
 constexpr AttrSpec kLoopResult[] = {{"index", kInt, kReq}};
 constexpr AttrSpec kLoopHalting[] = {{"field", kString, kReq}};
 
@@ -88,6 +91,10 @@ constexpr std::array<OpInfo, static_cast<size_t>(OpKind::kCount)> kOps = {{
     plain(K::kSelectRow, "select_row", 2, 2, kSelectRow),
     plain(K::kAddRmsNorm, "add_rms_norm", 3, 3, kEps),
     plain(K::kFusedNorm, "fused_norm", 1, 1),
+    plain(K::kVisionPosEmbed, "vision_pos_embed", 1, 1, kVisionPosEmbed),
+    plain(K::kVisionRope, "vision_rope", 1, 1, kVisionRope),
+    {.kind = K::kSegmentAttention, .name = "segment_attention", .min_operands = 3, .max_operands = 3, .attrs = kSegmentAttention, .flops = FlopRule::kSegmentAttention},
+    plain(K::kStack, "stack", 1, kAny),
     structure(K::kLoop, "loop", 1, kAny, kLoop),
     plain(K::kLoopResult, "loop_result", 1, 1, kLoopResult),
     plain(K::kLoopHalting, "loop_halting", 1, 1, kLoopHalting),

@@ -24,8 +24,9 @@ struct AttrSpec {
 
 // How a node's FLOPs are counted (passes/flops.h): 2*rows*N*K for a product with the [N, K]
 // weight operand (a fused projection counts its stacked weight, so fusion moves FLOPs and never
-// drops them); 4*Sq*Sk*H*D for attention (QK^T and PV, dense). Norms and elementwise ops count 0.
-enum class FlopRule : uint8_t { kNone, kWeightProduct, kAttention };
+// drops them); 4*Sq*Sk*H*D for attention (QK^T and PV, dense); the sum of 4*L*L*H*D over the
+// segments of a segment attention. Norms and elementwise ops count 0.
+enum class FlopRule : uint8_t { kNone, kWeightProduct, kAttention, kSegmentAttention };
 
 struct OpInfo {
   OpKind kind;

@@ -1,6 +1,7 @@
 #include "graph/type_rules.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "graph/ops.h"
 #include "runtime/error.h"
@@ -223,6 +224,68 @@ Type infer_loop_halting(const Graph& g, const Node& node) {
 
 }  // namespace
 
+// The patches the `grids` attribute describes: (t, h, w) triples, positive, h and w multiples of
+// `merge`; the row count of every vision-tower value.
+int64_t grid_patches(const Node& node) {
+  const auto& grids = attr_ints(node, "grids");
+  const int64_t merge = attr_int(node, "merge");
+  if (merge < 1) fail(node, "merge must be positive");
+  if (grids.empty() || grids.size() % 3 != 0) fail(node, "grids must hold (t, h, w) triples");
+  int64_t patches = 0;
+  for (size_t i = 0; i < grids.size(); i += 3) {
+    const int64_t t = grids[i], h = grids[i + 1], w = grids[i + 2];
+    if (t < 1 || h < 1 || w < 1 || h % merge != 0 || w % merge != 0 || h > (1 << 16) || w > (1 << 16) || t > (1 << 16)) {
+      fail(node, "grid " + std::to_string(i / 3) + " must be positive with h and w multiples of " + std::to_string(merge));
+    }
+    patches += t * h * w;
+  }
+  return patches;
+}
+
+Type infer_vision_op(const Graph& g, const Node& node) {
+  const Type& x = operand_type(g, node, 0);
+  const int64_t patches = grid_patches(node);
+  if (node.kind == OpKind::kVisionPosEmbed) {
+    expect_float(node, x, "table");
+    const auto side = static_cast<int64_t>(std::llround(std::sqrt(static_cast<double>(x.rank() == 2 ? x.dims[0] : 0))));
+    if (x.rank() != 2 || side * side != x.dims[0]) fail(node, "table " + type_to_string(x) + " must be [N, D] with N a square");
+    return {DType::kF32, {patches, x.dims[1]}};
+  }
+  expect_f32(node, x, "input");
+  if (x.rank() != 3 || x.dims[0] != patches || x.dims[2] % 4 != 0) {
+    fail(node, "input " + type_to_string(x) + " must be [" + std::to_string(patches) + ", heads, head_dim] with head_dim a multiple of 4");
+  }
+  attr_float(node, "theta");
+  return x;
+}
+
+Type infer_segment_attention(const Graph& g, const Node& node) {
+  const Type& q = operand_type(g, node, 0);
+  for (size_t i = 0; i < 3; ++i) {
+    const Type& t = operand_type(g, node, i);
+    expect_f32(node, t, "q, k and v");
+    if (t.rank() != 3 || t.dims != q.dims || t.dims[0] == kSeqDim) fail(node, "q, k, v must be one fixed [R, heads, head_dim]");
+  }
+  int64_t rows = 0;
+  for (int64_t len : attr_ints(node, "segments")) {
+    if (len < 1) fail(node, "segments must be positive");
+    rows += len;
+  }
+  if (rows != q.dims[0]) fail(node, "segments cover " + std::to_string(rows) + " rows, q has " + std::to_string(q.dims[0]));
+  attr_float(node, "scale");
+  return q;
+}
+
+Type infer_stack(const Graph& g, const Node& node) {
+  Type t = operand_type(g, node, 0);
+  expect_f32(node, t, "input");
+  for (size_t i = 1; i < node.operands.size(); ++i) {
+    if (operand_type(g, node, i) != t) fail(node, "operand " + std::to_string(i) + " differs from operand 0 " + type_to_string(t));
+  }
+  t.dims.insert(t.dims.begin(), static_cast<int64_t>(node.operands.size()));
+  return t;
+}
+
 std::vector<Type> loop_carried_types(const Graph& g, const Node& loop) {
   std::vector<Type> types;
   for (ValueId id : loop.operands) types.push_back(g.node(id).type);
@@ -338,6 +401,10 @@ Type infer_type(const Graph& g, const Node& node) {
       return with_last_dim(fused, fused.dims.back() / 2);
     }
     case OpKind::kDequantize: return infer_dequantize(g, node);
+    case OpKind::kVisionPosEmbed:
+    case OpKind::kVisionRope: return infer_vision_op(g, node);
+    case OpKind::kSegmentAttention: return infer_segment_attention(g, node);
+    case OpKind::kStack: return infer_stack(g, node);
     case OpKind::kLoopIndexEncoding: {
       if (operand_type(g, node, 0) != Type{DType::kI64, {}}) fail(node, "operand must be the loop index i64[]");
       const int64_t dim = attr_int(node, "dim");

@@ -3,6 +3,7 @@ add_library(loopvla_importer
   head_weights.cpp
   model_file.cpp
   decoder_graph.cpp
+  vision_graph.cpp
   hf_config.cpp
   json_file.cpp
   model_loader.cpp

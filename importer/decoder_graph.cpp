@@ -2,6 +2,9 @@
 
 #include <cmath>
 
+#include "importer/vision_graph.h"
+#include "runtime/error.h"
+
 namespace loopvla {
 namespace {
 
@@ -33,6 +36,48 @@ OpKind activation_op(Activation a) {
 ValueId projection(GraphBuilder& b, ValueId x, const std::string& prefix, const std::string& proj, bool bias,
                    const std::string& name) {
   return b.linear(x, b.weight(prefix + proj + ".weight"), bias ? b.weight(prefix + proj + ".bias") : kNoValue, name);
+}
+
+// The image rows of the embedding: the tower's embeds replace the image-pad rows in order.
+struct VisualPlacement {
+  ValueId rows = kNoValue;  // i64[tokens]: where input_ids hold the image token
+  std::vector<ValueId> deepstack;
+};
+
+VisualPlacement place_images(GraphBuilder& b, const DecoderCheckpoint& ckpt, const std::vector<ImageGrid>& grids, ValueId ids, ValueId& h) {
+  const ModelConfig& m = ckpt.config;
+  if (!m.vision || !m.image_token_id) throw InputError(ckpt.directory + ": images given to a model without a vision tower");
+  const VisionConfig& v = *m.vision;
+  if (v.out_hidden_size != m.decoder.hidden_size) {
+    throw InputError(ckpt.directory + ": vision_config.out_hidden_size " + std::to_string(v.out_hidden_size) + " differs from the decoder's hidden size " + std::to_string(m.decoder.hidden_size));
+  }
+  if (static_cast<int64_t>(v.deepstack_visual_indexes.size()) > m.decoder.num_layers) {
+    throw InputError(ckpt.directory + ": " + std::to_string(v.deepstack_visual_indexes.size()) + " DeepStack levels but only " + std::to_string(m.decoder.num_layers) + " decoder layers");
+  }
+  add_vision_weights(b.graph(), ckpt);
+  int64_t patches = 0;
+  for (const ImageGrid& g : grids) patches += g.t * g.h * g.w;
+  const ValueId pixels = b.input("pixel_values", {DType::kF32, {patches, v.patch_values()}});
+  const VisionTower tower = build_vision_tower(b, v, grids, pixels);
+  Graph& g = b.graph();
+  g.outputs().emplace_back("image_embeds", tower.image_embeds);
+  if (!tower.deepstack.empty()) g.outputs().emplace_back("deepstack_embeds", b.op(OpKind::kStack, tower.deepstack, {}, "vision.deepstack"));
+  const int64_t tokens = g.node(tower.image_embeds).type.dims[0];
+  VisualPlacement placed{b.op(OpKind::kTokenPositions, {ids}, {{"token_ids", std::vector<int64_t>{*m.image_token_id}}, {"count", tokens}}, "embed.visual_positions"),
+                         tower.deepstack};
+  h = b.op(OpKind::kScatterRows, {h, tower.image_embeds, placed.rows}, {}, "embed.visual");
+  return placed;
+}
+
+// hidden[image rows] += deepstack level `layer`, named inside the layer so it moves with it.
+ValueId add_deepstack(GraphBuilder& b, const VisualPlacement& placed, int64_t layer, ValueId h) {
+  const std::string label = "layers." + std::to_string(layer);
+  b.graph().node(h).attrs.erase("mark");
+  const ValueId rows = b.op(OpKind::kGatherRows, {h, placed.rows}, {}, label + ".deepstack.gather");
+  const ValueId sum = b.add(rows, placed.deepstack[static_cast<size_t>(layer)], label + ".deepstack.add");
+  const ValueId out = b.op(OpKind::kScatterRows, {h, sum, placed.rows}, {}, label + ".deepstack.out");
+  b.mark(out, label);
+  return out;
 }
 
 }  // namespace
@@ -90,7 +135,15 @@ Graph build_decoder_graph(std::shared_ptr<const DecoderCheckpoint> checkpoint, c
   const bool multi = !c.rope.mrope_section.empty();
   const ValueId positions = b.input("position_ids", {DType::kI64, multi ? std::vector<int64_t>{3, kSeqDim} : std::vector<int64_t>{kSeqDim}});
   ValueId h = b.embed(b.weight("model.embed_tokens.weight"), ids, "embed");
-  for (int64_t layer = 0; layer < c.num_layers; ++layer) h = build_decoder_layer(b, c, layer, h, positions, "layers." + std::to_string(layer));
+  VisualPlacement placed;
+  if (!options.image_grids.empty()) {
+    placed = place_images(b, *checkpoint, options.image_grids, ids, h);
+    g.attrs()["image_grids"] = grid_attribute(options.image_grids, checkpoint->config.vision->spatial_merge_size);
+  }
+  for (int64_t layer = 0; layer < c.num_layers; ++layer) {
+    h = build_decoder_layer(b, c, layer, h, positions, "layers." + std::to_string(layer));
+    if (layer < static_cast<int64_t>(placed.deepstack.size())) h = add_deepstack(b, placed, layer, h);
+  }
   const ValueId hidden = b.rms_norm(h, b.weight("model.norm.weight"), c.rms_norm_eps, "final_norm");
   g.outputs().emplace_back("hidden_states", hidden);
   if (options.logits) {

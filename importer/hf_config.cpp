@@ -90,8 +90,8 @@ void reject_unsupported_features(const FieldReader& f) {
   if (window_enabled) f.fail("use_sliding_window", "is true: sliding-window attention is not supported");
 }
 
-Activation parse_activation(const FieldReader& f) {
-  const std::string act = f.string_or("hidden_act", "silu");
+Activation parse_activation(const FieldReader& f, const char* fallback = "silu") {
+  const std::string act = f.string_or("hidden_act", fallback);
   if (act == "silu" || act == "swish") return Activation::kSilu;
   if (act == "gelu") return Activation::kGelu;
   if (act == "gelu_pytorch_tanh") return Activation::kGeluTanh;
@@ -169,13 +169,42 @@ DecoderConfig parse_decoder(const FieldReader& f, Architecture arch) {
   return c;
 }
 
+// The tower's shapes, each checked where later code relies on it (heads divide the width, a head
+// dim RoPE can split in four, a square position grid, DeepStack layers inside the tower).
 VisionConfig parse_vision(const FieldReader& f) {
   VisionConfig v;
-  v.depth = f.dimension_or("depth", 0);
-  v.hidden_size = f.dimension_or("hidden_size", 0);
-  v.out_hidden_size = f.dimension_or("out_hidden_size", 0);
-  v.patch_size = f.dimension_or("patch_size", 0);
-  v.spatial_merge_size = f.dimension_or("spatial_merge_size", 0);
+  v.depth = f.dimension_or("depth", v.depth);
+  v.hidden_size = f.dimension_or("hidden_size", v.hidden_size);
+  v.intermediate_size = f.dimension_or("intermediate_size", v.intermediate_size);
+  v.num_heads = f.dimension_or("num_heads", v.num_heads);
+  v.out_hidden_size = f.dimension_or("out_hidden_size", v.out_hidden_size);
+  v.in_channels = f.dimension_or("in_channels", v.in_channels);
+  v.patch_size = f.dimension_or("patch_size", v.patch_size);
+  v.temporal_patch_size = f.dimension_or("temporal_patch_size", v.temporal_patch_size);
+  v.spatial_merge_size = f.dimension_or("spatial_merge_size", v.spatial_merge_size);
+  v.num_position_embeddings = f.dimension_or("num_position_embeddings", v.num_position_embeddings);
+  v.rope_theta = f.positive_number_or("rope_theta", v.rope_theta);
+  v.activation = parse_activation(FieldReader{f.obj, f.label}, "gelu_pytorch_tanh");
+  if (v.hidden_size % v.num_heads != 0 || v.head_dim() % 4 != 0) {
+    f.fail("num_heads", "= " + std::to_string(v.num_heads) + " must divide hidden_size into heads of a multiple of 4 (2-D RoPE)");
+  }
+  const auto side = static_cast<int64_t>(std::llround(std::sqrt(static_cast<double>(v.num_position_embeddings))));
+  if (side * side != v.num_position_embeddings) f.fail("num_position_embeddings", "= " + std::to_string(v.num_position_embeddings) + " is not a square grid");
+  if (f.has("deepstack_visual_indexes")) {
+    const json& list = f.obj["deepstack_visual_indexes"];
+    if (!list.is_array()) f.fail("deepstack_visual_indexes", "must be a list of block indexes");
+    v.deepstack_visual_indexes.clear();
+    for (const json& i : list) {
+      if (!i.is_number_integer()) f.fail("deepstack_visual_indexes", "must hold integers");
+      v.deepstack_visual_indexes.push_back(i.get<int64_t>());
+    }
+  }
+  for (size_t i = 0; i < v.deepstack_visual_indexes.size(); ++i) {
+    const int64_t at = v.deepstack_visual_indexes[i];
+    if (at < 0 || at >= v.depth || (i > 0 && at <= v.deepstack_visual_indexes[i - 1])) {
+      f.fail("deepstack_visual_indexes", "must be increasing block indexes below depth " + std::to_string(v.depth));
+    }
+  }
   v.raw = f.obj;
   return v;
 }
@@ -239,6 +268,11 @@ ModelConfig parse_hf_config(const json& config, const std::string& label) {
   model.video_token_id = optional_token(config, "video_token_id");
   model.vision_start_token_id = optional_token(config, "vision_start_token_id");
   return model;
+}
+
+VisionConfig parse_vision_config(const json& vision, const std::string& label) {
+  if (!vision.is_object()) throw InputError(label + ": vision_config must be an object");
+  return parse_vision(FieldReader{vision, label});
 }
 
 ModelConfig read_hf_config(const std::string& path) { return parse_hf_config(read_json_file(path), path); }

@@ -55,13 +55,25 @@ struct DecoderConfig {
   Activation activation = Activation::kSilu;
 };
 
+// Qwen3-VL's vision_config; absent fields take transformers' Qwen3VLVisionConfig defaults.
 struct VisionConfig {
-  int64_t depth = 0;
-  int64_t hidden_size = 0;
-  int64_t out_hidden_size = 0;
-  int64_t patch_size = 0;
-  int64_t spatial_merge_size = 0;
-  nlohmann::json raw;  // everything else, kept for later stages
+  int64_t depth = 27;
+  int64_t hidden_size = 1152;
+  int64_t intermediate_size = 4304;
+  int64_t num_heads = 16;
+  int64_t out_hidden_size = 3584;
+  int64_t in_channels = 3;
+  int64_t patch_size = 16;
+  int64_t temporal_patch_size = 2;
+  int64_t spatial_merge_size = 2;
+  int64_t num_position_embeddings = 2304;  // a square grid (48 x 48)
+  std::vector<int64_t> deepstack_visual_indexes = {8, 16, 24};
+  double rope_theta = 10000.0;
+  Activation activation = Activation::kGeluTanh;
+  nlohmann::json raw;  // the object as read, written back by to_hf_config
+
+  int64_t head_dim() const { return hidden_size / num_heads; }
+  int64_t patch_values() const { return in_channels * temporal_patch_size * patch_size * patch_size; }  // one pixel_values row
 };
 
 struct ModelConfig {
@@ -74,6 +86,8 @@ struct ModelConfig {
 };
 
 ModelConfig parse_hf_config(const nlohmann::json& config, const std::string& label);
+// A Qwen3-VL vision_config object (`label` prefixes the errors, which name the field).
+VisionConfig parse_vision_config(const nlohmann::json& vision, const std::string& label);
 ModelConfig read_hf_config(const std::string& path);
 
 // The config.json text for a decoder config (used by synth). parse_hf_config(to_hf_config(c)) == c.

@@ -34,7 +34,7 @@ Graph load_graph_file(const std::string& path) {
 Graph load_graph(const std::string& path, const LoadOptions& options) {
   if (std::filesystem::is_directory(path)) {
     auto checkpoint = std::make_shared<DecoderCheckpoint>(open_hf_checkpoint(path));
-    Graph g = build_decoder_graph(checkpoint, DecoderGraphOptions{options.seq_bound, true});
+    Graph g = build_decoder_graph(checkpoint, DecoderGraphOptions{options.seq_bound, true, options.image_grids});
     verify_graph(g);
     return g;
   }

@@ -14,6 +14,7 @@
 #include "interpreter/kernel_params.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"
+#include "runtime/vision_kernels.h"
 
 namespace loopvla {
 
@@ -333,6 +334,25 @@ class Execution {
         return;
       }
       case OpKind::kGateUpSwiglu: return run_gate_up_swiglu(id);
+      case OpKind::kVisionPosEmbed: {
+        HostTensor& y = fresh(id);
+        const auto& table = g_.node(n.operands[0]).type.dims;
+        const auto side = static_cast<int64_t>(std::llround(std::sqrt(static_cast<double>(table[0]))));
+        kernels::vision_pos_embed(floats(n.operands[0]), side, table[1], attr_ints(n, "grids"), attr_int(n, "merge"), y.f32.data());
+        return;
+      }
+      case OpKind::kVisionRope: {
+        HostTensor& y = fresh(id);
+        kernels::vision_rope(floats(n.operands[0]), y.shape[1], y.shape[2], attr_ints(n, "grids"), attr_int(n, "merge"), attr_float(n, "theta"), y.f32.data());
+        return;
+      }
+      case OpKind::kSegmentAttention: return run_segment_attention(id);
+      case OpKind::kStack: {
+        HostTensor& y = fresh(id);
+        const size_t part = y.f32.size() / n.operands.size();
+        for (size_t i = 0; i < n.operands.size(); ++i) std::memcpy(y.f32.data() + i * part, floats(n.operands[i]), part * sizeof(float));
+        return;
+      }
       case OpKind::kDequantize: return;  // folded into a constant when the interpreter was built
       case OpKind::kLoopIndexEncoding: return run_loop_index_encoding(id);
       case OpKind::kSelectRow: return run_select_row(id);
@@ -401,6 +421,16 @@ class Execution {
     kernels::attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), q[0], k[0], q[1], k[1], q[2],
                        y.shape[2], static_cast<float>(attr_float(n, "scale")), mask, y.f32.data(),
                        context(kernels::attention_context_scratch_floats(k[0], q[2], threads())));
+  }
+
+  void run_segment_attention(ValueId id) {
+    const Node& n = g_.node(id);
+    HostTensor& y = fresh(id);
+    const auto& segments = attr_ints(n, "segments");
+    const int64_t longest = *std::max_element(segments.begin(), segments.end());
+    kernels::segment_attention(options_.mode, floats(n.operands[0]), floats(n.operands[1]), floats(n.operands[2]), y.shape[1], y.shape[2],
+                               static_cast<float>(attr_float(n, "scale")), segments, y.f32.data(),
+                               context(kernels::attention_context_scratch_floats(longest, y.shape[2], threads())));
   }
 
   // a + b, where b is either the same shape or a trailing-dims tensor repeated over a's rows.

@@ -23,6 +23,12 @@ double node_flops(const Graph& g, const Node& n, int64_t seq) {
     return 4.0 * static_cast<double>(concrete(q.dims[0], seq)) * static_cast<double>(concrete(k.dims[0], seq)) *
            static_cast<double>(q.dims[1]) * static_cast<double>(q.dims[2]);
   }
+  if (info.flops == FlopRule::kSegmentAttention) {
+    const Type& q = g.node(n.operands[0]).type;
+    double total = 0;
+    for (int64_t len : attr_ints(n, "segments")) total += 4.0 * static_cast<double>(len) * static_cast<double>(len) * static_cast<double>(q.dims[1]) * static_cast<double>(q.dims[2]);
+    return total;
+  }
   return 0;
 }
 
@@ -36,6 +42,7 @@ FlopCount count_flops(const Graph& graph, int64_t seq_len) {
     const double f = node_flops(graph, n, seq_len);
     if (f == 0) return;
     if (n.name.rfind("heads.", 0) == 0) out.heads += f;
+    else if (n.name.rfind("vision.", 0) == 0) out.vision += f;
     else if (n.name.rfind("layers.", 0) == 0) (loop != kNoValue ? out.loop_layers : out.anchors) += f;
     else out.other += f;
   });

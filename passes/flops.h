@@ -15,8 +15,9 @@ struct FlopCount {
   double loop_layers = 0;      // one iteration of the loop body's decoder layers
   double heads = 0;            // one iteration of the heads ("heads.*")
   double other = 0;            // everything else (lm_head, top-level extras)
+  double vision = 0;           // the vision tower ("vision.*"), once per control step
 
-  double at_iterations(int64_t n) const { return anchors + other + static_cast<double>(n) * (loop_layers + heads); }
+  double at_iterations(int64_t n) const { return anchors + other + vision + static_cast<double>(n) * (loop_layers + heads); }
 };
 
 FlopCount count_flops(const Graph& graph, int64_t seq_len);

@@ -9,6 +9,7 @@
 #include "importer/model_file.h"
 #include "passes/loopvla_passes.h"
 #include "passes/passes.h"
+#include "runtime/error.h"
 
 namespace loopvla {
 namespace {
@@ -42,9 +43,24 @@ nlohmann::json spec_json(const LoopSpec& s) {
 
 }  // namespace
 
+// DeepStack adds the tower's features after decoder layers 0..levels-1: those layers must stay
+// anchors (a loop body runs the same layers every iteration, with no image features).
+static void check_image_conversion(const DecoderCheckpoint& checkpoint, const ConvertOptions& options) {
+  if (options.image_grids.empty()) return;
+  const auto& vision = checkpoint.config.vision;
+  if (!vision) throw InputError(checkpoint.directory + ": --image-grid given for a model without a vision tower");
+  const auto levels = static_cast<int64_t>(vision->deepstack_visual_indexes.size());
+  if (options.spec.anchor_layers < levels) {
+    throw InputError("--anchor-layers " + std::to_string(options.spec.anchor_layers) + " is fewer than the " + std::to_string(levels) +
+                     " DeepStack levels of the vision tower: DeepStack layers 0.." + std::to_string(levels - 1) + " must be anchors");
+  }
+  if (options.spec.visual_tokens > 0) throw InputError("--visual-tokens and --image-grid contradict each other (the tower computes the visual embeddings)");
+}
+
 PassContext conversion_context(const DecoderCheckpoint& checkpoint, const ConvertOptions& options) {
   const DecoderConfig& c = checkpoint.config.decoder;
   validate_loop_spec(options.spec, c.num_layers, c.hidden_size, c.num_heads, c.vocab_size);
+  check_image_conversion(checkpoint, options);
   PassContext context;
   context.spec = resolve_loop_spec(options.spec, c.num_heads, c.vocab_size);
   const LoopSpec spec = *context.spec;
@@ -65,7 +81,7 @@ nlohmann::json convert_checkpoint(const std::string& hf_dir, const std::string& 
   PassContext context = conversion_context(*ckpt, options);
   const LoopSpec& spec = *context.spec;
   const bool trained = spec.heads && !options.heads_path.empty();
-  Graph graph = build_decoder_graph(ckpt, DecoderGraphOptions{options.seq_bound, false});
+  Graph graph = build_decoder_graph(ckpt, DecoderGraphOptions{options.seq_bound, false, options.image_grids});
   PassManager(pipeline_passes("convert")).run(graph, options.passes, context);
 
   int64_t loop_parameters = 0;

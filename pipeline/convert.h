@@ -10,6 +10,7 @@
 
 #include "passes/loop_spec.h"
 #include "passes/pass_manager.h"
+#include "runtime/positions.h"
 
 namespace loopvla {
 
@@ -19,6 +20,9 @@ struct ConvertOptions {
   uint64_t seed = 0;
   int64_t seq_bound = 0;  // 0: the source's max_position_embeddings
   PassOptions passes;     // verification, dumps and timings of the pipeline
+  // Qwen3-VL: the camera images' grids (t, h, w in patches). The file then holds the vision tower
+  // for them and takes pixel_values; DeepStack's layers must all be anchors.
+  std::vector<ImageGrid> image_grids;
 };
 
 struct DecoderCheckpoint;

@@ -9,6 +9,7 @@
 #include "importer/checkpoint.h"
 #include "importer/json_file.h"
 #include "importer/model_loader.h"
+#include "importer/vision_graph.h"
 #include "passes/flops.h"
 #include "passes/parameters.h"
 #include "runtime/error.h"
@@ -47,11 +48,35 @@ ojson config_summary(const ModelConfig& model) {
                {"qkv_bias", c.qkv_bias},           {"o_bias", c.o_bias},
                {"mlp_bias", c.mlp_bias},           {"qk_norm", c.qk_norm}};
   if (model.vision) {
-    out["vision"] = {{"depth", model.vision->depth}, {"hidden_size", model.vision->hidden_size},
-                     {"out_hidden_size", model.vision->out_hidden_size}, {"patch_size", model.vision->patch_size},
-                     {"spatial_merge_size", model.vision->spatial_merge_size}};
+    const VisionConfig& v = *model.vision;
+    out["vision"] = {{"depth", v.depth}, {"hidden_size", v.hidden_size}, {"heads", v.num_heads},
+                     {"intermediate_size", v.intermediate_size}, {"out_hidden_size", v.out_hidden_size},
+                     {"patch_size", v.patch_size}, {"temporal_patch_size", v.temporal_patch_size},
+                     {"spatial_merge_size", v.spatial_merge_size}, {"position_embeddings", v.num_position_embeddings},
+                     {"deepstack_visual_indexes", v.deepstack_visual_indexes}, {"activation", activation_name(v.activation)}};
   }
   return out;
+}
+
+// The tower's cost for one image of the given size, counted on the tower graph built for it.
+ojson vision_tower_summary(const DecoderCheckpoint& ckpt, const InspectOptions& options) {
+  const VisionConfig& v = *ckpt.config.vision;
+  const int64_t factor = v.patch_size * v.spatial_merge_size;
+  if (options.image_width % factor != 0 || options.image_height % factor != 0) {
+    throw InputError("--image-size " + std::to_string(options.image_width) + "x" + std::to_string(options.image_height) +
+                     ": both sides must be multiples of patch_size x spatial_merge_size = " + std::to_string(factor));
+  }
+  const ImageGrid grid{1, options.image_height / v.patch_size, options.image_width / v.patch_size};
+  Graph g;
+  add_vision_weights(g, ckpt);
+  GraphBuilder b(g);
+  const ValueId pixels = b.input("pixel_values", {DType::kF32, {grid.h * grid.w, v.patch_values()}});
+  const VisionTower tower = build_vision_tower(b, v, std::span<const ImageGrid>(&grid, 1), pixels);
+  return {{"image_size", std::to_string(options.image_width) + "x" + std::to_string(options.image_height)},
+          {"patches", grid.h * grid.w},
+          {"tokens", g.node(tower.image_embeds).type.dims[0]},
+          {"deepstack_levels", tower.deepstack.size()},
+          {"flops_per_image", count_flops(g, 1).vision}};
 }
 
 ojson inspect_checkpoint(const std::string& dir, const InspectOptions& options) {
@@ -92,6 +117,7 @@ ojson inspect_checkpoint(const std::string& dir, const InspectOptions& options) 
           {"tensors", ckpt.store.tensors().size()},
           {"tying", tying},
           {"values_checked", options.check_values},
+          {"vision_tower", ckpt.config.vision && !ckpt.vision_tensors.empty() ? vision_tower_summary(ckpt, options) : ojson(nullptr)},
           {"notes", ckpt.notes}};
 }
 
@@ -117,10 +143,11 @@ ojson loop_summary(const std::string& path, const Graph& graph, const nlohmann::
   }
   if (config.contains("optimize")) out["optimize"] = config["optimize"];
   out["flops"] = {{"seq_len", options.seq_len},
-                  {"source", f.other + static_cast<double>(source_layers) * per_layer},
+                  {"source", f.other + f.vision + static_cast<double>(source_layers) * per_layer},
                   {"loop_1_iteration", f.at_iterations(1)},
                   {"loop_" + std::to_string(n) + "_iterations", f.at_iterations(n)},
                   {"heads_per_iteration", f.heads}};
+  if (f.vision > 0) out["flops"]["vision_tower"] = f.vision;
   return out;
 } catch (const nlohmann::json::exception& e) {  // a field missing or of the wrong type
   throw InputError(path + ": loopvla.config: " + e.what());
@@ -190,6 +217,14 @@ std::string render_inspect_text(const ojson& r) {
         << ", qkv_bias " << c["qkv_bias"] << ", o_bias " << c["o_bias"] << ", mlp_bias " << c["mlp_bias"] << "\n"
         << "  embeddings     " << r["tying"].get<std::string>() << "\n";
     if (c.contains("vision")) out << "  vision         " << c["vision"].dump() << "\n";
+    if (!r["vision_tower"].is_null()) {
+      const ojson& t = r["vision_tower"];
+      char line[256];
+      std::snprintf(line, sizeof line, "  vision tower   %s parameters; one %s image: %lld patches -> %lld tokens, %zu DeepStack levels, %.1f GFLOP\n",
+                    human_count(r["parameters"]["vision"]).c_str(), t["image_size"].get<std::string>().c_str(), t["patches"].get<long long>(),
+                    t["tokens"].get<long long>(), t["deepstack_levels"].get<size_t>(), t["flops_per_image"].get<double>() / 1e9);
+      out << line;
+    }
   }
   if (r["kind"] == "loopvla_model") {
     const ojson& l = r["loop"];

@@ -11,6 +11,7 @@ namespace loopvla {
 struct InspectOptions {
   bool check_values = false;  // scan every float tensor for NaN/Inf
   int64_t seq_len = 256;      // loop-form files: the control-step length FLOPs are counted at
+  int64_t image_width = 256, image_height = 256;  // checkpoints with a vision tower: its cost for one such image
 };
 
 // PATH is an HF checkpoint directory or a single .safetensors file. Throws InputError.

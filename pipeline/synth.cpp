@@ -9,6 +9,7 @@
 #include "runtime/io/atomic_file.h"
 #include "runtime/io/safetensors_writer.h"
 #include "importer/tensor_table.h"
+#include "importer/vision_graph.h"
 #include "runtime/error.h"
 #include "runtime/host_tensor.h"
 
@@ -33,11 +34,21 @@ Architecture parse_arch_flag(const std::string& arch) {
   throw InputError("--arch '" + arch + "' is not one of qwen3, qwen2, llama, qwen3-vl");
 }
 
-// Qwen3-VL-2B-Instruct's vision tower settings, kept in config.json for later stages.
-nlohmann::json qwen3_vl_2b_vision() {
-  return {{"model_type", "qwen3_vl"}, {"depth", 24}, {"hidden_size", 1024}, {"intermediate_size", 4096},
-          {"num_heads", 16}, {"out_hidden_size", 2048}, {"patch_size", 16}, {"spatial_merge_size", 2},
-          {"temporal_patch_size", 2}, {"in_channels", 3}, {"deepstack_visual_indexes", {5, 11, 17}}};
+// The vision tower of each preset: Qwen3-VL-2B-Instruct's real one, and proportionate small ones
+// (head_dim 16, a 4x4 or 8x8 position grid) so tests run the same ops in milliseconds.
+nlohmann::json preset_vision(const std::string& preset, int64_t out_hidden) {
+  nlohmann::json v = {{"model_type", "qwen3_vl"}, {"depth", 24}, {"hidden_size", 1024}, {"intermediate_size", 4096},
+                      {"num_heads", 16}, {"out_hidden_size", out_hidden}, {"patch_size", 16}, {"spatial_merge_size", 2},
+                      {"temporal_patch_size", 2}, {"in_channels", 3}, {"num_position_embeddings", 2304},
+                      {"deepstack_visual_indexes", {5, 11, 17}}, {"hidden_act", "gelu_pytorch_tanh"}};
+  if (preset == "tiny") {
+    v.update({{"depth", 3}, {"hidden_size", 32}, {"intermediate_size", 64}, {"num_heads", 2}, {"patch_size", 4},
+              {"num_position_embeddings", 16}, {"deepstack_visual_indexes", {0, 2}}});
+  } else if (preset == "small") {
+    v.update({{"depth", 4}, {"hidden_size", 64}, {"intermediate_size", 128}, {"num_heads", 4}, {"patch_size", 8},
+              {"num_position_embeddings", 64}, {"deepstack_visual_indexes", {1, 2, 3}}});
+  }
+  return v;
 }
 
 void apply_mrope_defaults(ModelConfig& model) {
@@ -59,7 +70,7 @@ ValueScale value_scale(const TensorSpec& spec) {
   if (n.find("norm") != std::string::npos) return {1.0f, 0.2f};
   if (n.size() > 5 && n.compare(n.size() - 5, 5, ".bias") == 0) return {0.0f, 0.2f};
   if (spec.group == TensorGroup::kEmbedding) return {0.0f, 1.0f};
-  const float fan_in = static_cast<float>(spec.shape.back());
+  const float fan_in = static_cast<float>(element_count(spec.shape) / spec.shape.front());  // a Conv3d's too
   return {0.0f, std::sqrt(3.0f / fan_in)};
 }
 
@@ -98,10 +109,7 @@ ModelConfig synth_preset_config(const std::string& preset, const std::string& ar
     } else {
       apply_mrope_defaults(model);
     }
-    VisionConfig vision;
-    vision.raw = qwen3_vl_2b_vision();
-    vision.raw["out_hidden_size"] = c.hidden_size;
-    model.vision = vision;
+    model.vision = parse_vision_config(preset_vision(preset, c.hidden_size), "synth: vision_config");
   }
   return model;
 }
@@ -115,7 +123,12 @@ void write_synthetic_checkpoint(const ModelConfig& config, const SynthOptions& o
   if (ec) throw InputError(directory + ": cannot create directory: " + ec.message());
 
   std::vector<TensorToWrite> tensors;
-  for (const TensorSpec& spec : decoder_tensor_table(config.decoder)) {
+  std::vector<TensorSpec> specs = decoder_tensor_table(config.decoder);
+  if (config.vision) {
+    const std::vector<TensorSpec> vision = vision_tensor_table(*config.vision);
+    specs.insert(specs.end(), vision.begin(), vision.end());
+  }
+  for (const TensorSpec& spec : specs) {
     if (!spec.required) continue;  // tied lm_head is not stored
     tensors.push_back({spec.hf_name, options.dtype, spec.shape, [spec, options](const ByteSink& sink) {
                          produce_seeded_values(spec.name, element_count(spec.shape), value_scale(spec), options.dtype, options.seed, sink);

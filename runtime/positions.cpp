@@ -59,6 +59,20 @@ std::vector<int64_t> mrope_positions(std::span<const int64_t> ids, int64_t image
   return pos;
 }
 
+std::vector<ImageGrid> image_grids_of(const std::map<std::string, HostTensor>& inputs) {
+  std::vector<ImageGrid> grids;
+  const auto g = inputs.find("image_grid_thw");
+  if (g == inputs.end()) return grids;
+  if (g->second.dtype != DType::kI64 || g->second.shape.size() != 2 || g->second.shape[1] != 3) {
+    throw InputError("input 'image_grid_thw' must be an integer tensor [images, 3]");
+  }
+  for (int64_t r = 0; r < g->second.shape[0]; ++r) {
+    const int64_t* row = g->second.i64.data() + 3 * r;
+    grids.push_back({row[0], row[1], row[2]});
+  }
+  return grids;
+}
+
 HostTensor position_ids_for(const std::map<std::string, HostTensor>& inputs, int64_t rank, int64_t image_token_id, int64_t spatial_merge) {
   const auto ids = inputs.find("input_ids");
   if (ids == inputs.end() || ids->second.dtype != DType::kI64 || ids->second.shape.size() != 1) {
@@ -66,17 +80,7 @@ HostTensor position_ids_for(const std::map<std::string, HostTensor>& inputs, int
   }
   const int64_t seq = ids->second.shape[0];
   if (rank == 1) return HostTensor::ints({seq}, sequential_positions(seq));
-  std::vector<ImageGrid> grids;
-  if (const auto g = inputs.find("image_grid_thw"); g != inputs.end()) {
-    if (g->second.dtype != DType::kI64 || g->second.shape.size() != 2 || g->second.shape[1] != 3) {
-      throw InputError("input 'image_grid_thw' must be an integer tensor [images, 3]");
-    }
-    for (int64_t r = 0; r < g->second.shape[0]; ++r) {
-      const int64_t* row = g->second.i64.data() + 3 * r;
-      grids.push_back({row[0], row[1], row[2]});
-    }
-  }
-  return HostTensor::ints({3, seq}, mrope_positions(ids->second.i64, image_token_id, grids, spatial_merge));
+  return HostTensor::ints({3, seq}, mrope_positions(ids->second.i64, image_token_id, image_grids_of(inputs), spatial_merge));
 }
 
 }  // namespace loopvla

@@ -30,6 +30,10 @@ std::vector<int64_t> sequential_positions(int64_t seq);
 std::vector<int64_t> mrope_positions(std::span<const int64_t> ids, int64_t image_token_id, std::span<const ImageGrid> grids,
                                      int64_t spatial_merge);
 
+// The rows of inputs["image_grid_thw"] (i64 [images, 3]); none when absent. InputError when it is
+// malformed.
+std::vector<ImageGrid> image_grids_of(const std::map<std::string, HostTensor>& inputs);
+
 // position_ids for `inputs` (input_ids [S], and image_grid_thw [images, 3] when the prompt holds
 // images) as a model whose position_ids input has `rank` takes them: 0..S-1 (rank 1) or M-RoPE
 // ids [3, S] (rank 2). Shared by `loopvla run`/`verify` and the generated runtimes' program.

@@ -71,6 +71,9 @@ set(LOOPVLA_RUNTIME_HEADERS
   io/tensor_io.h
   io/utf8.h
 )
+# The vision tower's own kernels (Qwen3-VL: position grid, 2-D RoPE, per-frame attention).
+list(APPEND LOOPVLA_RUNTIME_PORTABLE_KERNELS kernels/vision_attention.cpp kernels/vision_position.cpp)
+list(APPEND LOOPVLA_RUNTIME_HEADERS vision_kernels.h)
 set(LOOPVLA_RUNTIME_KERNELS ${LOOPVLA_RUNTIME_ISA_KERNELS} ${LOOPVLA_RUNTIME_PORTABLE_KERNELS})
 # Everything a generated project copies, sources.cmake itself included.
 set(LOOPVLA_RUNTIME_ALL_FILES sources.cmake ${LOOPVLA_RUNTIME_KERNELS} ${LOOPVLA_RUNTIME_POLICY_SOURCES}

@@ -20,7 +20,8 @@ json qwen3_vl_2b_config() {
       "max_position_embeddings": 262144, "attention_bias": false,
       "rope_scaling": {"rope_type": "default", "mrope_section": [24, 20, 20], "mrope_interleaved": true}},
     "vision_config": {"depth": 24, "hidden_size": 1024, "out_hidden_size": 2048, "patch_size": 16,
-      "spatial_merge_size": 2, "num_heads": 16}})");
+      "spatial_merge_size": 2, "num_heads": 16, "intermediate_size": 4096, "num_position_embeddings": 2304,
+      "deepstack_visual_indexes": [5, 11, 17], "hidden_act": "gelu_pytorch_tanh"}})");
 }
 
 std::string error_of(const json& config) {
@@ -47,6 +48,10 @@ TEST(HfConfig, Qwen3VlReadsTextConfigAndKeepsVision) {
   ASSERT_TRUE(m.vision.has_value());
   EXPECT_EQ(m.vision->depth, 24);
   EXPECT_EQ(m.vision->raw["num_heads"], 16);
+  EXPECT_EQ(m.vision->num_heads, 16);
+  EXPECT_EQ(m.vision->intermediate_size, 4096);
+  EXPECT_EQ(m.vision->deepstack_visual_indexes, (std::vector<int64_t>{5, 11, 17}));
+  EXPECT_EQ(m.vision->patch_values(), 3 * 2 * 16 * 16);
   EXPECT_EQ(m.image_token_id, 151655);
 }
 
