@@ -120,7 +120,9 @@ Command add_print(CLI::App& app) {
     }
     options.time_passes = args->time_passes;
     options.log = &std::cout;
-    Graph graph = load_graph(args->model);
+    LoadOptions load;  // an HF checkpoint's tower for convert's --image-grid, as convert builds it
+    load.image_grids = conversion_options(args->conversion).image_grids;
+    Graph graph = load_graph(args->model, load);
     PassContext context;
     const bool converts = std::any_of(names.begin(), names.end(), [](const std::string& n) {
       return n == "truncate" || n == "loopify" || n == "attach_heads";

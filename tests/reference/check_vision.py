@@ -97,6 +97,8 @@ class Case:
 def check_identity_conversion(case, source_out, inputs):
     """Anchors = the DeepStack layers, the rest one loop iteration, no heads: the same bits."""
     loop = os.path.join(case.work, "tiny-vl-identity.safetensors")
+    if os.path.exists(loop):  # a previous run's: the refusal below must leave no file
+        os.remove(loop)
     base = [case.loopvla, "convert", case.model, "-o", loop, "--no-heads", "--image-grid", "1x4x6,1x8x4"]
     layers = case.config["text_config"]["num_hidden_layers"]
     levels = len(case.config["vision_config"]["deepstack_visual_indexes"])
