@@ -30,6 +30,7 @@ loopvla_test(precision_test precision_test.cpp)
 find_package(ICU REQUIRED COMPONENTS uc)
 loopvla_test(tokenizer_test tokenizer_test.cpp tokenizer_property_test.cpp tokenizer_prompt_test.cpp tokenizer_test_util.cpp)
 target_link_libraries(tokenizer_test PRIVATE loopvla_tokenizer ICU::uc)
+loopvla_test(vision_test vision_test.cpp)
 target_link_libraries(verify_test PRIVATE loopvla_verify)
 # The C API every generated runtime shares, compiled against a hand-written model (policy_api/).
 loopvla_test(policy_api_test policy_api_test.cpp ${LOOPVLA_RUNTIME_MODEL_API_SOURCES})
@@ -45,6 +46,10 @@ add_test(NAME Reference.LoopVlaMatchesPyTorch
   COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_loopvla.py
           --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/loopvla-reference-work)
 set_tests_properties(Reference.LoopVlaMatchesPyTorch PROPERTIES TIMEOUT 600)
+add_test(NAME Reference.VisionMatchesPyTorch
+  COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_vision.py
+          --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/vision-reference-work)
+set_tests_properties(Reference.VisionMatchesPyTorch PROPERTIES TIMEOUT 600)
 
 # Generated runtimes: built once by a fixture (tests/codegen/build_projects.sh), then checked.
 set(LOOPVLA_CODEGEN_WORK ${CMAKE_CURRENT_BINARY_DIR}/codegen-work)
