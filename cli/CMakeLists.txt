@@ -4,6 +4,7 @@ add_executable(loopvla
   cmd_convert.cpp
   cmd_inspect.cpp
   cmd_optimize.cpp
+  cmd_preprocess.cpp
   cmd_run.cpp
   cmd_synth.cpp
   cmd_verify.cpp

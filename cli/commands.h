@@ -18,5 +18,6 @@ Command add_verify(CLI::App& app);
 Command add_optimize(CLI::App& app);
 Command add_codegen(CLI::App& app);
 Command add_build(CLI::App& app);
+Command add_preprocess(CLI::App& app);
 
 }  // namespace loopvla::cli

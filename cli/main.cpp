@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   add(loopvla::cli::add_optimize);
   add(loopvla::cli::add_codegen);
   add(loopvla::cli::add_build);
+  add(loopvla::cli::add_preprocess);
 
   try {
     app.parse(argc, argv);

@@ -6,6 +6,7 @@ add_library(loopvla_runtime
   ${LOOPVLA_RUNTIME_KERNELS}
   ${LOOPVLA_RUNTIME_POLICY_SOURCES}
   ${LOOPVLA_RUNTIME_HOST_SOURCES}
+  ${LOOPVLA_RUNTIME_PREPROCESS_SOURCES}
 )
 target_include_directories(loopvla_runtime PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(loopvla_runtime PUBLIC Threads::Threads)

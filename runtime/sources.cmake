@@ -36,6 +36,12 @@ set(LOOPVLA_RUNTIME_HOST_SOURCES
   host_tensor.cpp
   positions.cpp
 )
+# Camera frames to pixel_values (Qwen2-VL's image processor, no OpenCV): the policy program and loopvla.
+set(LOOPVLA_RUNTIME_PREPROCESS_SOURCES
+  preprocess/bicubic_antialias.cpp
+  preprocess/image_preprocess.cpp
+  preprocess/smart_resize.cpp
+)
 # Safetensors files read without trusting them, atomic writes, the run/verify tensor files.
 set(LOOPVLA_RUNTIME_IO_SOURCES
   io/atomic_file.cpp
@@ -70,8 +76,13 @@ set(LOOPVLA_RUNTIME_HEADERS
   io/safetensors_writer.h
   io/tensor_io.h
   io/utf8.h
+  preprocess/bicubic_antialias.h
+  preprocess/image_preprocess.h
+  preprocess/rgb_image.h
+  preprocess/smart_resize.h
 )
 set(LOOPVLA_RUNTIME_KERNELS ${LOOPVLA_RUNTIME_ISA_KERNELS} ${LOOPVLA_RUNTIME_PORTABLE_KERNELS})
 # Everything a generated project copies, sources.cmake itself included.
 set(LOOPVLA_RUNTIME_ALL_FILES sources.cmake ${LOOPVLA_RUNTIME_KERNELS} ${LOOPVLA_RUNTIME_POLICY_SOURCES}
-  ${LOOPVLA_RUNTIME_MODEL_API_SOURCES} ${LOOPVLA_RUNTIME_HOST_SOURCES} ${LOOPVLA_RUNTIME_IO_SOURCES} ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HEADERS})
+  ${LOOPVLA_RUNTIME_MODEL_API_SOURCES} ${LOOPVLA_RUNTIME_HOST_SOURCES} ${LOOPVLA_RUNTIME_IO_SOURCES} ${LOOPVLA_RUNTIME_PREPROCESS_SOURCES}
+  ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HEADERS})

@@ -4,7 +4,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake ninja-build pkg-config bc
-  libeigen3-dev libopencv-dev libpng-dev libceres-dev libsuitesparse-dev
+  libeigen3-dev libopencv-dev libpng-dev libjpeg62-turbo-dev libceres-dev libsuitesparse-dev
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy python3-torch
 )

@@ -25,6 +25,12 @@ loopvla_test(convert_test convert_test.cpp)
 loopvla_test(verify_test verify_test.cpp)
 loopvla_test(optimize_test optimize_test.cpp)
 loopvla_test(precision_test precision_test.cpp)
+loopvla_test(preprocess_test preprocess_test.cpp)
+find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc)
+target_link_libraries(preprocess_test PRIVATE PNG::PNG JPEG::JPEG ${OpenCV_LIBS})
+target_include_directories(preprocess_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(verify_test PRIVATE loopvla_verify)
 # The C API every generated runtime shares, compiled against a hand-written model (policy_api/).
 loopvla_test(policy_api_test policy_api_test.cpp ${LOOPVLA_RUNTIME_MODEL_API_SOURCES})
@@ -40,6 +46,10 @@ add_test(NAME Reference.LoopVlaMatchesPyTorch
   COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_loopvla.py
           --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/loopvla-reference-work)
 set_tests_properties(Reference.LoopVlaMatchesPyTorch PROPERTIES TIMEOUT 600)
+add_test(NAME Reference.PreprocessMatchesPyTorch
+  COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_preprocess.py
+          --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/preprocess-reference-work)
+set_tests_properties(Reference.PreprocessMatchesPyTorch PROPERTIES TIMEOUT 600)
 
 # Generated runtimes: built once by a fixture (tests/codegen/build_projects.sh), then checked.
 set(LOOPVLA_CODEGEN_WORK ${CMAKE_CURRENT_BINARY_DIR}/codegen-work)

@@ -1,0 +1,126 @@
+#include "runtime/preprocess/bicubic_antialias.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace loopvla {
+
+namespace {
+
+constexpr double kCubicA = -0.5;  // Keys; ATen uses it whenever antialias is on (Pillow's choice)
+constexpr double kInterpSize = 4;  // bicubic reads 4 taps at scale 1
+
+// ATen's aa_filter for bicubic: cubic_convolution1 / cubic_convolution2 of UpSample.h.
+double keys_cubic(double x) {
+  x = std::abs(x);
+  if (x < 1.0) return ((kCubicA + 2) * x - (kCubicA + 3)) * x * x + 1;
+  if (x < 2.0) return ((kCubicA * x - 5 * kCubicA) * x + 8 * kCubicA) * x - 4 * kCubicA;
+  return 0.0;
+}
+
+// Float weights of one output pixel (HelperInterpBase::_compute_indices_min_size_weights_aa);
+// returns their largest value after normalization.
+double pixel_weights(int64_t i, int64_t input_size, double scale, double support, int64_t taps, double* w,
+                     int64_t& first, int64_t& count) {
+  const double center = scale * (static_cast<double>(i) + 0.5);
+  const double invscale = scale >= 1.0 ? 1.0 / scale : 1.0;
+  // Truncation toward zero, as the C++ cast in ATen.
+  first = std::max(static_cast<int64_t>(center - support + 0.5), int64_t{0});
+  count = std::min(static_cast<int64_t>(center + support + 0.5), input_size) - first;
+  count = std::clamp(count, int64_t{0}, taps);
+  double total = 0.0;
+  for (int64_t j = 0; j < count; ++j) {
+    w[j] = keys_cubic((static_cast<double>(j + first) - center + 0.5) * invscale);
+    total += w[j];
+  }
+  double largest = 0.0;
+  if (total != 0.0) {
+    for (int64_t j = 0; j < count; ++j) {
+      w[j] /= total;
+      largest = std::max(largest, w[j]);
+    }
+  }
+  for (int64_t j = count; j < taps; ++j) w[j] = 0.0;
+  return largest;
+}
+
+// The largest precision below 22 bits at which round(largest * 2^(p+1)) still fits int16.
+int weight_precision(double largest) {
+  int p = 0;
+  for (; p < 22; ++p) {
+    const int next = static_cast<int>(0.5 + largest * static_cast<double>(1 << (p + 1)));
+    if (next >= (1 << 15)) break;
+  }
+  return p;
+}
+
+int16_t to_fixed(double w, int precision) {
+  const double v = w * static_cast<double>(1 << precision);
+  return static_cast<int16_t>(v < 0 ? static_cast<int>(-0.5 + v) : static_cast<int>(0.5 + v));
+}
+
+uint8_t apply(const AxisFilter& f, int64_t i, const uint8_t* src, int64_t stride) {
+  const int16_t* w = &f.weights[static_cast<size_t>(i * f.taps)];
+  const uint8_t* s = src + f.first[static_cast<size_t>(i)] * stride;
+  int32_t acc = 1 << (f.precision - 1);  // the +0.5 of rounding
+  for (int64_t j = 0; j < f.count[static_cast<size_t>(i)]; ++j) acc += static_cast<int32_t>(s[j * stride]) * w[j];
+  return static_cast<uint8_t>(std::clamp(acc >> f.precision, 0, 255));
+}
+
+RgbImage resize_horizontal(const RgbImage& in, int64_t out_width) {
+  const AxisFilter f = bicubic_antialias_filter(in.width, out_width);
+  RgbImage out{in.height, out_width, std::vector<uint8_t>(static_cast<size_t>(in.height * out_width * 3))};
+  for (int64_t y = 0; y < in.height; ++y) {
+    const uint8_t* row = &in.pixels[static_cast<size_t>(y * in.width * 3)];
+    uint8_t* dst = &out.pixels[static_cast<size_t>(y * out_width * 3)];
+    for (int64_t x = 0; x < out_width; ++x) {
+      for (int64_t c = 0; c < 3; ++c) dst[x * 3 + c] = apply(f, x, row + c, 3);
+    }
+  }
+  return out;
+}
+
+RgbImage resize_vertical(const RgbImage& in, int64_t out_height) {
+  const AxisFilter f = bicubic_antialias_filter(in.height, out_height);
+  const int64_t row_bytes = in.width * 3;
+  RgbImage out{out_height, in.width, std::vector<uint8_t>(static_cast<size_t>(out_height * row_bytes))};
+  for (int64_t y = 0; y < out_height; ++y) {
+    uint8_t* dst = &out.pixels[static_cast<size_t>(y * row_bytes)];
+    for (int64_t k = 0; k < row_bytes; ++k) dst[k] = apply(f, y, in.pixels.data() + k, row_bytes);
+  }
+  return out;
+}
+
+}  // namespace
+
+AxisFilter bicubic_antialias_filter(int64_t input_size, int64_t output_size) {
+  if (input_size <= 0 || output_size <= 0) throw std::logic_error("bicubic_antialias_filter: empty axis");
+  // area_pixel_compute_scale without align_corners and without an explicit scale factor.
+  const double scale = static_cast<double>(input_size) / static_cast<double>(output_size);
+  const double support = scale >= 1.0 ? (kInterpSize * 0.5) * scale : kInterpSize * 0.5;
+  AxisFilter f;
+  f.taps = static_cast<int64_t>(std::ceil(support)) * 2 + 1;
+  f.first.resize(static_cast<size_t>(output_size));
+  f.count.resize(static_cast<size_t>(output_size));
+  std::vector<double> weights(static_cast<size_t>(output_size * f.taps));
+  double largest = 0.0;
+  for (int64_t i = 0; i < output_size; ++i) {
+    largest = std::max(largest, pixel_weights(i, input_size, scale, support, f.taps, &weights[static_cast<size_t>(i * f.taps)],
+                                              f.first[static_cast<size_t>(i)], f.count[static_cast<size_t>(i)]));
+  }
+  f.precision = weight_precision(largest);
+  f.weights.resize(weights.size());
+  for (size_t k = 0; k < weights.size(); ++k) f.weights[k] = to_fixed(weights[k], f.precision);
+  return f;
+}
+
+RgbImage resize_bicubic_antialias(const RgbImage& image, int64_t out_height, int64_t out_width) {
+  if (out_height <= 0 || out_width <= 0) throw std::logic_error("resize_bicubic_antialias: empty output");
+  RgbImage result = image;
+  if (out_width != image.width) result = resize_horizontal(result, out_width);
+  if (out_height != image.height) result = resize_vertical(result, out_height);
+  return result;
+}
+
+}  // namespace loopvla
