@@ -19,3 +19,9 @@ endif()
 # The loopvla runner of bench/peers.sh (the peers themselves are built or installed by the script).
 add_executable(bench_peer_loopvla peers/loopvla_layer.cpp)
 target_link_libraries(bench_peer_loopvla PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter loopvla_passes)
+
+# Camera frames to pixel_values (runtime/preprocess); OpenCV's resize only for scale.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc)
+add_executable(bench_preprocess bench_preprocess.cpp)
+target_link_libraries(bench_preprocess PRIVATE loopvla_runtime ${OpenCV_LIBS})
+target_include_directories(bench_preprocess SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

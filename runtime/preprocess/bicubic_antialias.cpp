@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 namespace loopvla {
 
@@ -68,30 +69,6 @@ uint8_t apply(const AxisFilter& f, int64_t i, const uint8_t* src, int64_t stride
   return static_cast<uint8_t>(std::clamp(acc >> f.precision, 0, 255));
 }
 
-RgbImage resize_horizontal(const RgbImage& in, int64_t out_width) {
-  const AxisFilter f = bicubic_antialias_filter(in.width, out_width);
-  RgbImage out{in.height, out_width, std::vector<uint8_t>(static_cast<size_t>(in.height * out_width * 3))};
-  for (int64_t y = 0; y < in.height; ++y) {
-    const uint8_t* row = &in.pixels[static_cast<size_t>(y * in.width * 3)];
-    uint8_t* dst = &out.pixels[static_cast<size_t>(y * out_width * 3)];
-    for (int64_t x = 0; x < out_width; ++x) {
-      for (int64_t c = 0; c < 3; ++c) dst[x * 3 + c] = apply(f, x, row + c, 3);
-    }
-  }
-  return out;
-}
-
-RgbImage resize_vertical(const RgbImage& in, int64_t out_height) {
-  const AxisFilter f = bicubic_antialias_filter(in.height, out_height);
-  const int64_t row_bytes = in.width * 3;
-  RgbImage out{out_height, in.width, std::vector<uint8_t>(static_cast<size_t>(out_height * row_bytes))};
-  for (int64_t y = 0; y < out_height; ++y) {
-    uint8_t* dst = &out.pixels[static_cast<size_t>(y * row_bytes)];
-    for (int64_t k = 0; k < row_bytes; ++k) dst[k] = apply(f, y, in.pixels.data() + k, row_bytes);
-  }
-  return out;
-}
-
 }  // namespace
 
 AxisFilter bicubic_antialias_filter(int64_t input_size, int64_t output_size) {
@@ -115,11 +92,40 @@ AxisFilter bicubic_antialias_filter(int64_t input_size, int64_t output_size) {
   return f;
 }
 
+void resample_rows(const AxisFilter& filter, const uint8_t* in, int64_t height, int64_t width, uint8_t* out, int64_t out_width) {
+  for (int64_t y = 0; y < height; ++y) {
+    const uint8_t* row = in + y * width * 3;
+    uint8_t* dst = out + y * out_width * 3;
+    for (int64_t x = 0; x < out_width; ++x) {
+      for (int64_t c = 0; c < 3; ++c) dst[x * 3 + c] = apply(filter, x, row + c, 3);
+    }
+  }
+}
+
+void resample_columns(const AxisFilter& filter, const uint8_t* in, int64_t /*height*/, int64_t width, uint8_t* out,
+                      int64_t out_height) {
+  const int64_t row_bytes = width * 3;
+  for (int64_t y = 0; y < out_height; ++y) {
+    uint8_t* dst = out + y * row_bytes;
+    for (int64_t k = 0; k < row_bytes; ++k) dst[k] = apply(filter, y, in + k, row_bytes);
+  }
+}
+
 RgbImage resize_bicubic_antialias(const RgbImage& image, int64_t out_height, int64_t out_width) {
   if (out_height <= 0 || out_width <= 0) throw std::logic_error("resize_bicubic_antialias: empty output");
   RgbImage result = image;
-  if (out_width != image.width) result = resize_horizontal(result, out_width);
-  if (out_height != image.height) result = resize_vertical(result, out_height);
+  if (out_width != image.width) {
+    RgbImage wide{image.height, out_width, std::vector<uint8_t>(static_cast<size_t>(image.height * out_width * 3))};
+    resample_rows(bicubic_antialias_filter(image.width, out_width), result.pixels.data(), image.height, image.width,
+                  wide.pixels.data(), out_width);
+    result = std::move(wide);
+  }
+  if (out_height != image.height) {
+    RgbImage tall{out_height, result.width, std::vector<uint8_t>(static_cast<size_t>(out_height * result.width * 3))};
+    resample_columns(bicubic_antialias_filter(image.height, out_height), result.pixels.data(), image.height, result.width,
+                     tall.pixels.data(), out_height);
+    result = std::move(tall);
+  }
   return result;
 }
 

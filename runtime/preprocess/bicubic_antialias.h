@@ -28,6 +28,12 @@ struct AxisFilter {
 
 AxisFilter bicubic_antialias_filter(int64_t input_size, int64_t output_size);
 
+// One pass over interleaved RGB rows, into caller-owned memory (no allocation): along each row
+// (`filter` maps width -> out width) or along each column (height -> out height).
+void resample_rows(const AxisFilter& filter, const uint8_t* in, int64_t height, int64_t width, uint8_t* out, int64_t out_width);
+void resample_columns(const AxisFilter& filter, const uint8_t* in, int64_t height, int64_t width, uint8_t* out,
+                      int64_t out_height);
+
 // Resizes to out_height x out_width (both positive). Same size: a copy, as in ATen.
 RgbImage resize_bicubic_antialias(const RgbImage& image, int64_t out_height, int64_t out_width);
 

@@ -4,23 +4,12 @@
 #include <string>
 
 #include "runtime/error.h"
-#include "runtime/preprocess/bicubic_antialias.h"
 
 namespace loopvla {
 
 namespace {
 
 std::string size_text(int64_t height, int64_t width) { return std::to_string(width) + "x" + std::to_string(height); }
-
-// Per channel, what the processor computes from a pixel value x (a float32 of a uint8).
-// transformers fuses rescale into normalize: mean and std become float32 tensors multiplied by
-// 1/rescale_factor, then (x - mean') / std' in float32 (torchvision's normalize).
-struct ChannelAffine {
-  std::array<float, 3> mean{0.f, 0.f, 0.f};
-  std::array<float, 3> std{1.f, 1.f, 1.f};
-  float scale = 1.f;  // rescale without normalize: x * float32(rescale_factor)
-  bool divide = false;
-};
 
 ChannelAffine channel_affine(const PreprocessorConfig& config) {
   ChannelAffine a;
@@ -42,14 +31,14 @@ float transform(const ChannelAffine& a, uint8_t value, size_t c) {
   return a.divide ? (x - a.mean[c]) / a.std[c] : x * a.scale;
 }
 
-// Appends one image's rows. transformers views the frames [T, C, H, W] as
+// Writes one image's rows. transformers views the frames [T, C, H, W] as
 // [gt, T, C, gh/m, m, P, gw/m, m, P] and permutes to (gt, gh/m, gw/m, m, m, C, T, P, P):
 // rows run over 2x2 merge blocks (row-major), then the patches inside a block; each row holds
 // channel, frame, patch row, patch column. All T frames are the same picture here.
-void append_patches(const PreprocessorConfig& config, const ChannelAffine& affine, const RgbImage& image,
-                    std::vector<float>& out) {
+void write_patches(const PreprocessorConfig& config, const ChannelAffine& affine, const uint8_t* hwc, ImageSize size,
+                   float* out) {
   const int64_t p = config.patch_size, m = config.merge_size, t_frames = config.temporal_patch_size;
-  const int64_t blocks_h = image.height / (p * m), blocks_w = image.width / (p * m);
+  const int64_t blocks_h = size.height / (p * m), blocks_w = size.width / (p * m);
   for (int64_t bh = 0; bh < blocks_h; ++bh) {
     for (int64_t bw = 0; bw < blocks_w; ++bw) {
       for (int64_t mh = 0; mh < m; ++mh) {
@@ -58,9 +47,8 @@ void append_patches(const PreprocessorConfig& config, const ChannelAffine& affin
           for (size_t c = 0; c < 3; ++c) {
             for (int64_t t = 0; t < t_frames; ++t) {
               for (int64_t py = 0; py < p; ++py) {
-                for (int64_t px = 0; px < p; ++px) {
-                  out.push_back(transform(affine, image.at(y0 + py, x0 + px, static_cast<int64_t>(c)), c));
-                }
+                const uint8_t* row = hwc + ((y0 + py) * size.width + x0) * 3 + c;
+                for (int64_t px = 0; px < p; ++px) *out++ = transform(affine, row[px * 3], c);
               }
             }
           }
@@ -110,11 +98,49 @@ ImageSize preprocessed_size(const PreprocessorConfig& config, int64_t height, in
   return {height, width};
 }
 
+FramePreprocessor::FramePreprocessor(const PreprocessorConfig& config, int64_t height, int64_t width)
+    : config_(config), input_{height, width} {
+  validate_preprocessor_config(config);
+  affine_ = channel_affine(config);
+  output_ = preprocessed_size(config, height, width);
+  // The resize runs only when the size changes (torchvision returns the image untouched).
+  if (output_.width != width) {
+    along_rows_ = bicubic_antialias_filter(width, output_.width);
+    widened_.resize(static_cast<size_t>(height * output_.width * 3));
+  }
+  if (output_.height != height) {
+    along_columns_ = bicubic_antialias_filter(height, output_.height);
+    resized_.resize(static_cast<size_t>(output_.height * output_.width * 3));
+  }
+}
+
+std::array<int64_t, 3> FramePreprocessor::grid_thw() const {
+  return {1, output_.height / config_.patch_size, output_.width / config_.patch_size};
+}
+
+int64_t FramePreprocessor::rows() const { return output_.height * output_.width / (config_.patch_size * config_.patch_size); }
+
+int64_t FramePreprocessor::row_size() const { return 3 * config_.temporal_patch_size * config_.patch_size * config_.patch_size; }
+
+void FramePreprocessor::run(const uint8_t* hwc, float* pixel_values) {
+  const uint8_t* image = hwc;
+  if (!widened_.empty()) {
+    resample_rows(along_rows_, image, input_.height, input_.width, widened_.data(), output_.width);
+    image = widened_.data();
+  }
+  if (!resized_.empty()) {
+    resample_columns(along_columns_, image, input_.height, output_.width, resized_.data(), output_.height);
+    image = resized_.data();
+  }
+  write_patches(config_, affine_, image, output_, pixel_values);
+}
+
 PreprocessedImages preprocess_images(const PreprocessorConfig& config, const std::vector<RgbImage>& images) {
   validate_preprocessor_config(config);
-  const ChannelAffine affine = channel_affine(config);
+  std::vector<FramePreprocessor> frames;
   PreprocessedImages result;
   result.row_size = 3 * config.temporal_patch_size * config.patch_size * config.patch_size;
+  int64_t rows = 0;
   for (size_t i = 0; i < images.size(); ++i) {
     const RgbImage& image = images[i];
     if (image.height <= 0 || image.width <= 0 ||
@@ -122,12 +148,16 @@ PreprocessedImages preprocess_images(const PreprocessorConfig& config, const std
       throw InputError("image " + std::to_string(i) + " is empty or its pixel buffer does not match " +
                        size_text(image.height, image.width));
     }
-    const ImageSize size = preprocessed_size(config, image.height, image.width);
-    // The resize runs only when the size changes (torchvision returns the image untouched).
-    const bool same = size.height == image.height && size.width == image.width;
-    const RgbImage resized = same ? RgbImage{} : resize_bicubic_antialias(image, size.height, size.width);
-    append_patches(config, affine, same ? image : resized, result.pixel_values);
-    result.grid_thw.insert(result.grid_thw.end(), {1, size.height / config.patch_size, size.width / config.patch_size});
+    frames.emplace_back(config, image.height, image.width);
+    rows += frames.back().rows();
+  }
+  result.pixel_values.resize(static_cast<size_t>(rows * result.row_size));
+  float* out = result.pixel_values.data();
+  for (size_t i = 0; i < images.size(); ++i) {
+    frames[i].run(images[i].pixels.data(), out);
+    out += frames[i].rows() * result.row_size;
+    const auto grid = frames[i].grid_thw();
+    result.grid_thw.insert(result.grid_thw.end(), grid.begin(), grid.end());
   }
   return result;
 }

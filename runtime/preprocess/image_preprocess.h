@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "runtime/preprocess/bicubic_antialias.h"
 #include "runtime/preprocess/rgb_image.h"
 #include "runtime/preprocess/smart_resize.h"
 
@@ -36,6 +37,39 @@ void validate_preprocessor_config(const PreprocessorConfig& config);
 
 // The size an image of this size is patchified at (smart_resize, or unchanged without do_resize).
 ImageSize preprocessed_size(const PreprocessorConfig& config, int64_t height, int64_t width);
+
+// Per channel, what the processor computes from a pixel value x (a float32 of a uint8).
+// transformers fuses rescale into normalize: mean and std become float32 tensors multiplied by
+// 1/rescale_factor, then (x - mean') / std' in float32 (torchvision's normalize).
+struct ChannelAffine {
+  std::array<float, 3> mean{0.f, 0.f, 0.f};
+  std::array<float, 3> std{1.f, 1.f, 1.f};
+  float scale = 1.f;  // rescale without normalize: x * float32(rescale_factor)
+  bool divide = false;
+};
+
+// One camera's frames at a fixed input size: the target size, filters and buffers are prepared
+// once, so run() allocates nothing (the generated runtime's per-step path).
+class FramePreprocessor {
+ public:
+  // Throws InputError for a config or input size that cannot be preprocessed.
+  FramePreprocessor(const PreprocessorConfig& config, int64_t height, int64_t width);
+
+  ImageSize input_size() const { return input_; }
+  ImageSize output_size() const { return output_; }
+  std::array<int64_t, 3> grid_thw() const;
+  int64_t rows() const;
+  int64_t row_size() const;
+  // `hwc`: input_size() RGB bytes; `pixel_values`: room for rows() * row_size() floats.
+  void run(const uint8_t* hwc, float* pixel_values);
+
+ private:
+  PreprocessorConfig config_;
+  ChannelAffine affine_;
+  ImageSize input_, output_;
+  AxisFilter along_rows_, along_columns_;  // used when the width / the height changes
+  std::vector<uint8_t> widened_, resized_;
+};
 
 struct PreprocessedImages {
   int64_t row_size = 0;              // C * T * P * P
