@@ -46,7 +46,7 @@ double pixel_weights(int64_t i, int64_t input_size, double scale, double support
   return largest;
 }
 
-// The largest precision below 22 bits at which round(largest * 2^(p+1)) still fits int16.
+// The largest precision p <= 22 at which round(largest * 2^p) stays below 2^15 (int16).
 int weight_precision(double largest) {
   int p = 0;
   for (; p < 22; ++p) {
