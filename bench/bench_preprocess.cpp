@@ -1,8 +1,10 @@
 // Preprocessing two 224x224 camera frames for Qwen3-VL (smart_resize to 256x256, antialiased
 // bicubic, normalize, patchify: 2 x 256 rows of 1536 floats), the control-step cost a two-view
 // policy pays per observation. Medians over repeats, in the same run:
-//   preprocess   runtime/preprocess's preprocess_images, the whole thing
-//   resize       its resize alone (resize_bicubic_antialias, both frames)
+//   preprocess   runtime/preprocess's preprocess_images, the whole thing (what `loopvla preprocess` runs)
+//   prepared     FramePreprocessor::run on both frames, filters and buffers prepared beforehand (the
+//                generated runtime's per-step path: no allocation)
+//   resize       the resize alone (resize_bicubic_antialias, both frames)
 //   opencv       cv::resize INTER_CUBIC on the same frames (a different filter: for scale only)
 // Only the ratios count (a shared machine: DESIGN.md section 7).
 //   bench_preprocess [REPEATS]
@@ -55,6 +57,14 @@ int main(int argc, char** argv) {
   const std::vector<RgbImage> frames = {frame(1), frame(2)};
   volatile float sink = 0;
   const double whole = median_ms(repeats, [&] { sink = preprocess_images(config, frames).pixel_values[7]; });
+  std::vector<FramePreprocessor> prepared(2, FramePreprocessor(config, 224, 224));
+  std::vector<float> pixel_values(static_cast<size_t>(2 * prepared[0].rows() * prepared[0].row_size()));
+  const double step = median_ms(repeats, [&] {
+    for (size_t i = 0; i < 2; ++i) {
+      prepared[i].run(frames[i].pixels.data(), pixel_values.data() + i * pixel_values.size() / 2);
+    }
+    sink = pixel_values[9];
+  });
   const double resize = median_ms(repeats, [&] {
     for (const RgbImage& f : frames) sink = resize_bicubic_antialias(f, 256, 256).pixels[5];
   });
@@ -67,7 +77,8 @@ int main(int argc, char** argv) {
   });
   std::printf("two 224x224 frames -> pixel_values [512, 1536], median of %d:\n", repeats);
   std::printf("  preprocess  %8.3f ms\n", whole);
-  std::printf("  resize      %8.3f ms  (%.0f%% of preprocess)\n", resize, 100.0 * resize / whole);
+  std::printf("  prepared    %8.3f ms  (%.2f of preprocess)\n", step, step / whole);
+  std::printf("  resize      %8.3f ms  (%.2f of prepared)\n", resize, resize / step);
   std::printf("  opencv      %8.3f ms  (INTER_CUBIC, for scale: resize / opencv = %.2f)\n", opencv, resize / opencv);
   return 0;
 }

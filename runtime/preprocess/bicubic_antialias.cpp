@@ -61,13 +61,7 @@ int16_t to_fixed(double w, int precision) {
   return static_cast<int16_t>(v < 0 ? static_cast<int>(-0.5 + v) : static_cast<int>(0.5 + v));
 }
 
-uint8_t apply(const AxisFilter& f, int64_t i, const uint8_t* src, int64_t stride) {
-  const int16_t* w = &f.weights[static_cast<size_t>(i * f.taps)];
-  const uint8_t* s = src + f.first[static_cast<size_t>(i)] * stride;
-  int32_t acc = 1 << (f.precision - 1);  // the +0.5 of rounding
-  for (int64_t j = 0; j < f.count[static_cast<size_t>(i)]; ++j) acc += static_cast<int32_t>(s[j * stride]) * w[j];
-  return static_cast<uint8_t>(std::clamp(acc >> f.precision, 0, 255));
-}
+uint8_t to_level(int32_t acc, int precision) { return static_cast<uint8_t>(std::clamp(acc >> precision, 0, 255)); }
 
 }  // namespace
 
@@ -92,22 +86,51 @@ AxisFilter bicubic_antialias_filter(int64_t input_size, int64_t output_size) {
   return f;
 }
 
+// Each accumulator starts at half a unit (1 << (precision - 1)): the shift then rounds.
 void resample_rows(const AxisFilter& filter, const uint8_t* in, int64_t height, int64_t width, uint8_t* out, int64_t out_width) {
+  const int32_t half = 1 << (filter.precision - 1);
   for (int64_t y = 0; y < height; ++y) {
     const uint8_t* row = in + y * width * 3;
     uint8_t* dst = out + y * out_width * 3;
     for (int64_t x = 0; x < out_width; ++x) {
-      for (int64_t c = 0; c < 3; ++c) dst[x * 3 + c] = apply(filter, x, row + c, 3);
+      const int16_t* w = filter.weights.data() + x * filter.taps;
+      const uint8_t* s = row + filter.first[static_cast<size_t>(x)] * 3;
+      int32_t r = half, g = half, b = half;
+      for (int64_t j = 0, n = filter.count[static_cast<size_t>(x)]; j < n; ++j) {
+        r += s[j * 3] * w[j];
+        g += s[j * 3 + 1] * w[j];
+        b += s[j * 3 + 2] * w[j];
+      }
+      dst[x * 3] = to_level(r, filter.precision);
+      dst[x * 3 + 1] = to_level(g, filter.precision);
+      dst[x * 3 + 2] = to_level(b, filter.precision);
     }
   }
 }
 
+// Rows are accumulated a chunk at a time in int32 on the stack (vectorizable, no allocation);
+// integer sums do not depend on the order, so this is the same arithmetic as ATen's.
 void resample_columns(const AxisFilter& filter, const uint8_t* in, int64_t /*height*/, int64_t width, uint8_t* out,
                       int64_t out_height) {
+  constexpr int64_t kChunk = 512;
   const int64_t row_bytes = width * 3;
+  const int32_t half = 1 << (filter.precision - 1);
+  int32_t acc[kChunk];
   for (int64_t y = 0; y < out_height; ++y) {
-    uint8_t* dst = out + y * row_bytes;
-    for (int64_t k = 0; k < row_bytes; ++k) dst[k] = apply(filter, y, in + k, row_bytes);
+    const int16_t* w = filter.weights.data() + y * filter.taps;
+    const uint8_t* first_row = in + filter.first[static_cast<size_t>(y)] * row_bytes;
+    const int64_t count = filter.count[static_cast<size_t>(y)];
+    for (int64_t k0 = 0; k0 < row_bytes; k0 += kChunk) {
+      const int64_t n = std::min(kChunk, row_bytes - k0);
+      for (int64_t k = 0; k < n; ++k) acc[k] = half;
+      for (int64_t j = 0; j < count; ++j) {
+        const uint8_t* s = first_row + j * row_bytes + k0;
+        const int32_t weight = w[j];
+        for (int64_t k = 0; k < n; ++k) acc[k] += s[k] * weight;
+      }
+      uint8_t* dst = out + y * row_bytes + k0;
+      for (int64_t k = 0; k < n; ++k) dst[k] = to_level(acc[k], filter.precision);
+    }
   }
 }
 

@@ -35,8 +35,8 @@ float transform(const ChannelAffine& a, uint8_t value, size_t c) {
 // [gt, T, C, gh/m, m, P, gw/m, m, P] and permutes to (gt, gh/m, gw/m, m, m, C, T, P, P):
 // rows run over 2x2 merge blocks (row-major), then the patches inside a block; each row holds
 // channel, frame, patch row, patch column. All T frames are the same picture here.
-void write_patches(const PreprocessorConfig& config, const ChannelAffine& affine, const uint8_t* hwc, ImageSize size,
-                   float* out) {
+void write_patches(const PreprocessorConfig& config, const std::array<std::array<float, 256>, 3>& level_values,
+                   const uint8_t* hwc, ImageSize size, float* out) {
   const int64_t p = config.patch_size, m = config.merge_size, t_frames = config.temporal_patch_size;
   const int64_t blocks_h = size.height / (p * m), blocks_w = size.width / (p * m);
   for (int64_t bh = 0; bh < blocks_h; ++bh) {
@@ -48,7 +48,8 @@ void write_patches(const PreprocessorConfig& config, const ChannelAffine& affine
             for (int64_t t = 0; t < t_frames; ++t) {
               for (int64_t py = 0; py < p; ++py) {
                 const uint8_t* row = hwc + ((y0 + py) * size.width + x0) * 3 + c;
-                for (int64_t px = 0; px < p; ++px) *out++ = transform(affine, row[px * 3], c);
+                const float* values = level_values[c].data();
+                for (int64_t px = 0; px < p; ++px) *out++ = values[row[px * 3]];
               }
             }
           }
@@ -101,7 +102,10 @@ ImageSize preprocessed_size(const PreprocessorConfig& config, int64_t height, in
 FramePreprocessor::FramePreprocessor(const PreprocessorConfig& config, int64_t height, int64_t width)
     : config_(config), input_{height, width} {
   validate_preprocessor_config(config);
-  affine_ = channel_affine(config);
+  const ChannelAffine affine = channel_affine(config);
+  for (size_t c = 0; c < 3; ++c) {
+    for (int level = 0; level < 256; ++level) level_values_[c][static_cast<size_t>(level)] = transform(affine, static_cast<uint8_t>(level), c);
+  }
   output_ = preprocessed_size(config, height, width);
   // The resize runs only when the size changes (torchvision returns the image untouched).
   if (output_.width != width) {
@@ -132,7 +136,7 @@ void FramePreprocessor::run(const uint8_t* hwc, float* pixel_values) {
     resample_columns(along_columns_, image, input_.height, output_.width, resized_.data(), output_.height);
     image = resized_.data();
   }
-  write_patches(config_, affine_, image, output_, pixel_values);
+  write_patches(config_, level_values_, image, output_, pixel_values);
 }
 
 PreprocessedImages preprocess_images(const PreprocessorConfig& config, const std::vector<RgbImage>& images) {

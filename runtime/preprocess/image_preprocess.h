@@ -65,7 +65,9 @@ class FramePreprocessor {
 
  private:
   PreprocessorConfig config_;
-  ChannelAffine affine_;
+  // The value of every uint8 level per channel (ChannelAffine applied once): the same floats
+  // as computing it per pixel, for a table lookup.
+  std::array<std::array<float, 256>, 3> level_values_{};
   ImageSize input_, output_;
   AxisFilter along_rows_, along_columns_;  // used when the width / the height changes
   std::vector<uint8_t> widened_, resized_;
