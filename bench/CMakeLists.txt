@@ -24,3 +24,8 @@ target_link_libraries(bench_peer_loopvla PRIVATE loopvla_pipeline loopvla_import
 add_executable(bench_tokenizer bench_tokenizer.cpp)
 target_link_libraries(bench_tokenizer PRIVATE loopvla_tokenizer benchmark::benchmark)
 target_compile_definitions(bench_tokenizer PRIVATE LOOPVLA_TOKENIZER_DIR="${PROJECT_SOURCE_DIR}/tests/data/tokenizer-qwen3")
+# Camera frames to pixel_values (runtime/preprocess); OpenCV's resize only for scale.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc)
+add_executable(bench_preprocess bench_preprocess.cpp)
+target_link_libraries(bench_preprocess PRIVATE loopvla_runtime ${OpenCV_LIBS})
+target_include_directories(bench_preprocess SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -19,5 +19,6 @@ Command add_optimize(CLI::App& app);
 Command add_codegen(CLI::App& app);
 Command add_build(CLI::App& app);
 Command add_tokenize(CLI::App& app);
+Command add_preprocess(CLI::App& app);
 
 }  // namespace loopvla::cli
