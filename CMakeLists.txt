@@ -17,7 +17,7 @@ option(LOOPVLA_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSaniti
 option(LOOPVLA_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(LOOPVLA_TESTS "Build the test suite" ON)
 option(LOOPVLA_BENCH "Build the benchmarks" ON)
-option(LOOPVLA_NATIVE_KERNELS "Compile the fast kernels for the build machine's ISA (-march=native)" ON)
+option(LOOPVLA_NATIVE_KERNELS "Tune the ISA kernel paths for the build machine (-mtune=native; every path is still compiled in)" OFF)
 
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")

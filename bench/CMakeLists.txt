@@ -6,15 +6,9 @@ target_link_libraries(bench_interpreter PRIVATE loopvla_pipeline loopvla_importe
 add_executable(bench_optimize bench_optimize.cpp)
 target_link_libraries(bench_optimize PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter benchmark::benchmark)
 
-# Eigen is only the baseline here: the runtime's own GEMM does not use it.
-add_executable(bench_gemm bench_gemm.cpp legacy_linear.cpp)
-target_link_libraries(bench_gemm PRIVATE loopvla_runtime Eigen3::Eigen)
-# The baseline kernel is compiled as the runtime's ISA kernels are (runtime/CMakeLists.txt).
-set_source_files_properties(legacy_linear.cpp PROPERTIES COMPILE_OPTIONS "${LOOPVLA_FAST_KERNEL_OPTIONS}")
-if(LOOPVLA_NATIVE_KERNELS AND LOOPVLA_HAS_MARCH_NATIVE)
-  # GCC 12 reports a false -Wmaybe-uninitialized inside its own AVX-512 intrinsics as Eigen uses them.
-  target_compile_options(bench_gemm PRIVATE -march=native $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
-endif()
+# The runtime's GEMMs on every ISA path the CPU has (the paths are compiled into loopvla_runtime).
+add_executable(bench_gemm bench_gemm.cpp)
+target_link_libraries(bench_gemm PRIVATE loopvla_runtime)
 
 # The loopvla runner of bench/peers.sh (the peers themselves are built or installed by the script).
 add_executable(bench_peer_loopvla peers/loopvla_layer.cpp)

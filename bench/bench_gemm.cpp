@@ -1,24 +1,23 @@
 // GEMM throughput of the runtime's linear kernels on the decoder's projections at a 256-token
-// control step (Qwen3-VL-2B shapes, and the `small` synth model's), all measured in the same run
-// so only ratios count (the machine is shared: DESIGN.md §7):
-//   legacy  the single-threaded f32 kernel before issue 13 (bench/legacy_linear.cpp), the baseline
-//   f32     kernels::linear with an execution context, 1 and 2 threads (same bits as legacy)
-//   bf16    the bf16 GEMM (AVX512-BF16 where built, else portable), 1 and 2 threads
-//   eigen   Eigen's single-threaded GEMM, for reference
-// Prints GFLOP/s (median of the repetitions) and each ratio to legacy, then int8 / int4:g32
-// weights kept quantized (dequantized per column tile) at 1 and 2 threads relative to f32 2T.
-//   bench_gemm [REPEATS] [--quick]   (--quick: small shapes only)
-#include <Eigen/Dense>
+// control step (Qwen3-VL-2B shapes, and the `small` synth model's), on every ISA path this CPU
+// supports (kernels::set_isa), all measured in the same run so only ratios count (the machine is
+// shared: DESIGN.md §7):
+//   f32   the blocked f32 GEMM (packed f32 weights)
+//   bf16  the bf16 GEMM (VDPBF16PS on avx512bf16, the portable bit-identical code elsewhere)
+//   int8  the int8 x int8 GEMM (per-row dynamic u8 activations; VPDPBUSD on avx512bf16)
+//   int4  the same with int4:g32 weights unpacked to s8 per column tile
+// Prints GFLOP/s (median of the repetitions, nominal 2*M*K*N flops) and the throughput ratios
+// int8/bf16, int8/f32, bf16/f32 of the same path in the same run.
+//   bench_gemm [REPEATS] [--quick] [--threads N] [--isa NAME]
+//   (--quick: small shapes only; default 2 threads and every supported path)
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
-#include <memory>
 #include <string>
 #include <vector>
 
-#include "bench/legacy_linear.h"
+#include "runtime/error.h"
 #include "runtime/kernels.h"
 #include "runtime/random.h"
 #include "runtime/thread_pool.h"
@@ -26,7 +25,6 @@
 namespace {
 
 using namespace loopvla;
-using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 struct Shape {
   const char* name;
@@ -59,18 +57,6 @@ double median_seconds(F&& call, int repeats) {
   return times[times.size() / 2];
 }
 
-// A pool of each thread count and one scratch large enough for every shape.
-struct Contexts {
-  ThreadPool one{1}, two{2};
-  std::vector<float> scratch;
-  Contexts() {
-    int64_t floats = 0;
-    for (const Shape& s : kShapes) floats = std::max(floats, kernels::linear_context_scratch_floats(s.rows, s.in, 2));
-    scratch.resize(static_cast<size_t>(floats));
-  }
-  kernels::ExecContext get(int threads) { return {threads == 1 ? &one : &two, scratch.data(), static_cast<int64_t>(scratch.size())}; }
-};
-
 struct Quantized {
   std::vector<uint8_t> codes;
   std::vector<float> scales;
@@ -87,50 +73,76 @@ struct Quantized {
   }
 };
 
-void bench_shape(const Shape& s, Contexts& contexts, int repeats) {
-  const auto x = random_values(s.rows * s.in, 1), w = random_values(s.out * s.in, 2);
-  std::vector<float> packed(static_cast<size_t>(kernels::packed_linear_floats(s.out, s.in))), y(static_cast<size_t>(s.rows * s.out)), y_legacy(y.size());
-  std::vector<uint16_t> packed_bf16(static_cast<size_t>(kernels::packed_bf16_linear_elements(s.out, s.in)));
-  kernels::pack_linear_weights(w.data(), s.out, s.in, packed.data());
-  kernels::pack_bf16_linear_weights(w.data(), s.out, s.in, packed_bf16.data());
-  const kernels::LinearWeights f32{w.data(), packed.data()};
-  kernels::LinearWeights bf16;
-  bf16.bf16 = packed_bf16.data();
-  auto run = [&](const kernels::LinearWeights& weights, int threads) {
-    return median_seconds([&] { kernels::linear(kernels::Mode::kFast, x.data(), s.rows, s.in, weights, s.out, nullptr, y.data(), contexts.get(threads)); }, repeats);
+// The four weight forms of one shape, packed once.
+struct Operands {
+  std::vector<float> x, packed, y;
+  std::vector<uint16_t> packed_bf16;
+  kernels::LinearWeights f32, bf16;
+  Quantized int8, int4;
+  explicit Operands(const Shape& s)
+      : x(random_values(s.rows * s.in, 1)), packed(static_cast<size_t>(kernels::packed_linear_floats(s.out, s.in))),
+        y(static_cast<size_t>(s.rows * s.out)), packed_bf16(static_cast<size_t>(kernels::packed_bf16_linear_elements(s.out, s.in))),
+        int8(s, 8, s.in), int4(s, 4, 32) {
+    const auto w = random_values(s.out * s.in, 2);
+    kernels::pack_linear_weights(w.data(), s.out, s.in, packed.data());
+    kernels::pack_bf16_linear_weights(w.data(), s.out, s.in, packed_bf16.data());
+    f32.packed = packed.data();
+    bf16.bf16 = packed_bf16.data();
+  }
+};
+
+void bench_shape(const Shape& s, const kernels::ExecContext& context, int repeats) {
+  Operands o(s);
+  auto gflops = [&](const kernels::LinearWeights& weights) {
+    const double seconds =
+        median_seconds([&] { kernels::linear(kernels::Mode::kFast, o.x.data(), s.rows, s.in, weights, s.out, nullptr, o.y.data(), context); }, repeats);
+    return 2.0 * static_cast<double>(s.rows * s.in * s.out) / 1e9 / seconds;
   };
-  const double legacy = median_seconds([&] { legacy::linear_packed(x.data(), s.rows, s.in, packed.data(), s.out, nullptr, y_legacy.data()); }, repeats);
-  const double f32_1 = run(f32, 1), f32_2 = run(f32, 2);
-  const bool same = std::memcmp(y.data(), y_legacy.data(), y.size() * sizeof(float)) == 0;
-  const double bf16_1 = run(bf16, 1), bf16_2 = run(bf16, 2);
-  const Eigen::Map<const RowMatrix> X(x.data(), s.rows, s.in), W(w.data(), s.out, s.in);
-  Eigen::Map<RowMatrix> Y(y.data(), s.rows, s.out);
-  const double eigen = median_seconds([&] { Y.noalias() = X * W.transpose(); }, repeats);
-  const double gflop = 2.0 * static_cast<double>(s.rows * s.in * s.out) / 1e9;
-  std::printf("%-13s %6.1f %6.1f %6.1f %6.1f %6.1f %6.1f | %5.2fx %5.2fx %5.2fx %5.2fx  %s\n", s.name, gflop / legacy, gflop / f32_1, gflop / f32_2,
-              gflop / bf16_1, gflop / bf16_2, gflop / eigen, legacy / f32_1, legacy / f32_2, legacy / bf16_1, legacy / bf16_2,
-              same ? "f32 bits = legacy" : "F32 BITS DIFFER FROM LEGACY");
-  const Quantized int8(s, 8, s.in), int4(s, 4, 32);
-  std::printf("%-13s int8 1T %.2fx 2T %.2fx, int4:g32 1T %.2fx 2T %.2fx  (time relative to f32 2T)\n", "", run(int8.weights, 1) / f32_2,
-              run(int8.weights, 2) / f32_2, run(int4.weights, 1) / f32_2, run(int4.weights, 2) / f32_2);
+  const double f32 = gflops(o.f32), bf16 = gflops(o.bf16), int8 = gflops(o.int8.weights), int4 = gflops(o.int4.weights);
+  std::printf("  %-13s %7.1f %7.1f %7.1f %7.1f | %6.2fx %6.2fx %6.2fx\n", s.name, f32, bf16, int8, int4, int8 / bf16, int8 / f32, bf16 / f32);
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  int repeats = 7;
+  int repeats = 7, threads = 2;
   bool quick = false;
-  for (int i = 1; i < argc; ++i) {
-    if (std::string(argv[i]) == "--quick") quick = true;
-    else repeats = std::atoi(argv[i]);
-  }
-  Contexts contexts;
-  std::printf("bf16 path: %s; M = 256; GFLOP/s (median of %d), then throughput ratios to legacy (1 thread)\n",
-              kernels::bf16_gemm_uses_avx512() ? "AVX512-BF16" : "portable", repeats);
-  std::printf("%-13s %6s %6s %6s %6s %6s %6s | %6s %6s %6s %6s\n", "shape", "legacy", "f32-1T", "f32-2T", "bf16-1", "bf16-2", "eigen", "f32-1T", "f32-2T",
-              "bf16-1", "bf16-2");
-  for (const Shape& s : kShapes) {
-    if (!quick || s.small) bench_shape(s, contexts, repeats);
+  std::vector<kernels::Isa> paths;
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a == "--quick") {
+        quick = true;
+      } else if (a == "--threads" && i + 1 < argc) {
+        threads = std::atoi(argv[++i]);
+      } else if (a == "--isa" && i + 1 < argc) {
+        paths.push_back(kernels::parse_isa(argv[++i]));
+      } else {
+        repeats = std::max(1, std::atoi(argv[i]));
+      }
+    }
+    if (paths.empty()) {
+      for (kernels::Isa isa : kernels::kAllIsas) {
+        if (kernels::isa_supported(isa)) paths.push_back(isa);
+      }
+    }
+    ThreadPool pool(threads);
+    int64_t floats = 0;
+    for (const Shape& s : kShapes) floats = std::max(floats, kernels::linear_context_scratch_floats(s.rows, s.in, pool.size()));
+    std::vector<float> scratch(static_cast<size_t>(floats));
+    const kernels::ExecContext context{&pool, scratch.data(), floats};
+    std::printf("M = 256, %d thread(s); GFLOP/s (median of %d), then throughput ratios in the same run\n", pool.size(), repeats);
+    for (kernels::Isa isa : paths) {
+      kernels::set_isa(isa);
+      std::printf("path %s (bf16 GEMM on %s)\n", kernels::isa_name(isa), kernels::bf16_gemm_uses_avx512() ? "AVX512-BF16" : "portable code");
+      std::printf("  %-13s %7s %7s %7s %7s | %7s %7s %7s\n", "shape", "f32", "bf16", "int8", "int4g32", "i8/bf16", "i8/f32", "bf16/f32");
+      for (const Shape& s : kShapes) {
+        if (!quick || s.small) bench_shape(s, context, repeats);
+      }
+    }
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "bench_gemm: %s\n", e.what());
+    return 2;
   }
   return 0;
 }

@@ -101,6 +101,7 @@ void Interpreter::pack_linear_weights() {
     if (weight_operand < 0) return;
     const ValueId w = n.operands[static_cast<size_t>(weight_operand)];
     if (packed_bf16_.count(w)) return;
+    if (graph_.node(w).kind == OpKind::kDequantize) return pack_quantized_linear(w);
     const float* plain = constant_floats(w);
     if (plain == nullptr || packed_.count(w)) return;
     const auto& dims = graph_.node(w).type.dims;
@@ -108,6 +109,23 @@ void Interpreter::pack_linear_weights() {
     packed.resize(static_cast<size_t>(kernels::packed_linear_floats(dims[0], dims[1])));
     kernels::pack_linear_weights(plain, dims[0], dims[1], packed.data());
   });
+}
+
+// A dequantize node a projection multiplies by: its payload and scales in the int8 GEMM's panels
+// (the same packing codegen writes, so interpreter and generated runtime run the same kernel).
+void Interpreter::pack_quantized_linear(ValueId id) {
+  if (quantized_.count(id)) return;
+  const Node& n = graph_.node(id);
+  const WeightRef* payload = graph_.find_weight(attr_string(graph_.node(n.operands[0]), "name"));
+  const std::vector<float> scale = weight_floats(*graph_.find_weight(attr_string(graph_.node(n.operands[1]), "name")));
+  const int64_t rows = n.type.dims[0], cols = n.type.dims[1];
+  QuantizedLinear& q = quantized_[id];
+  q.bits = attr_string(n, "format") == "int8" ? 8 : 4;
+  q.group = q.bits == 8 ? cols : attr_int(n, "group");
+  q.codes.resize(static_cast<size_t>(kernels::quantized_panel_code_bytes(rows, cols, q.bits)));
+  q.scales.resize(static_cast<size_t>(kernels::quantized_panel_scale_floats(rows, cols, q.group)));
+  const auto* bytes = reinterpret_cast<const uint8_t*>(resident_bytes(*payload).data());
+  kernels::pack_quantized_linear(bytes, scale.data(), rows, cols, q.bits, q.group, q.codes.data(), q.scales.data());
 }
 
 // Precision bf16: the BF16 weight constants of linears, packed from their bits (no f32 copy).
@@ -193,6 +211,10 @@ class Execution {
       return w;
     }
     if (const auto it = in_.packed_.find(id); it != in_.packed_.end()) return {floats(id), it->second.data()};
+    if (const auto it = in_.quantized_.find(id); it != in_.quantized_.end()) {
+      const Interpreter::QuantizedLinear& q = it->second;
+      return {floats(id), nullptr, {q.codes.data(), q.scales.data(), q.bits, q.group, nullptr}};  // the context's scratch, not panel_scratch
+    }
     const std::vector<int64_t> dims = concrete(g_.node(id).type);
     std::vector<float>& packed = packed_here_[id];
     packed.resize(static_cast<size_t>(kernels::packed_linear_floats(dims[0], dims[1])));

@@ -56,10 +56,19 @@ class Interpreter {
   std::map<ValueId, std::vector<float>> folded_;  // constants computed at load (dequantized weights)
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
   std::map<ValueId, std::vector<uint16_t>> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
+  // Quantized linear weights kept quantized (kernels::pack_quantized_linear), run on the int8 GEMM.
+  struct QuantizedLinear {
+    std::vector<uint8_t> codes;
+    std::vector<float> scales;
+    int bits = 0;
+    int64_t group = 0;
+  };
+  std::map<ValueId, QuantizedLinear> quantized_;
 
   const float* constant_floats(ValueId id) const;  // null for computed values
   void pack_linear_weights();
   void pack_bf16_linear_weights(const std::vector<ValueId>& block);
+  void pack_quantized_linear(ValueId id);
 
   friend class Execution;
 };

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "runtime/exec_context.h"
@@ -14,11 +15,13 @@ namespace loopvla::kernels {
 
 enum class Mode : uint8_t { kReference, kFast };
 
-// A quantized linear layer kept quantized in memory (pack_quantized_linear), in the fast path's
-// panel order: per panel of kLinearPanel outputs, k-major codes (int8: a byte per weight; int4:
-// two signed nibbles per byte, output 2j low, 2j + 1 high) and scales [panel][in / group][32].
-// The fast path dequantizes a block of panels at a time into `panel_scratch` (same products as
-// dequantize_int8/int4, so the same bits as the packed f32 weights) and multiplies from there.
+// A quantized linear layer kept quantized in memory (pack_quantized_linear). The fast path is a
+// true int8 x int8 GEMM (runtime/kernels/gemm_int8.inc): each row of x is quantized dynamically to
+// u8 with a zero point (asymmetric: see quantize_activation_row), multiplied with the s8 codes
+// (int4 codes unpacked to s8 per column tile) in s32 (AVX512-VNNI VPDPBUSD, or the same integers
+// portably), the zero point removed exactly with the codes' column sums, and rescaled in f32.
+// `panel_scratch` is the working memory of the single-threaded call (the threaded call takes the
+// context's scratch instead).
 struct QuantizedPanels {
   const uint8_t* codes = nullptr;
   const float* scales = nullptr;
@@ -44,14 +47,34 @@ inline int64_t packed_linear_floats(int64_t out, int64_t in) { return (out + kLi
 void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed);
 
 // Quantized panels from the quantize pass's payload (int8: u8[out, in]; int4: u8[out, in / 2],
-// low nibble = even column) and scales f32[out, in / group]; padded outputs get code 0, scale 0.
-// Either output may be null when only the other is wanted.
-inline constexpr int64_t kQuantizedPanelBlock = 2;  // panels dequantized together (at most)
-inline int64_t quantized_panel_code_bytes(int64_t out, int64_t in, int bits) { return packed_linear_floats(out, in) * bits / 8; }
+// low nibble = even column) and scales f32[out, in / group]; padded outputs and inputs get code 0,
+// padded outputs scale 0. Layout (VNNI order): per panel of kLinearPanel outputs, per quad q of
+// inputs 4q..4q+3 (in rounded up to 4), per output c, the 4 codes: int8 byte
+// e = ((panel * quads + q) * 32 + c) * 4 + j holds code(panel * 32 + c, 4q + j); int4 keeps code e
+// in nibble e % 2 (low first) of byte e / 2, so unpacking is expanding each byte into two signed
+// nibbles. Scales [panel][in / group][32]. Either output may be null when only the other is wanted.
+inline constexpr int64_t kQuantizedPanelBlock = 2;  // panels per column tile of the int8 GEMM
+inline int64_t quantized_quads(int64_t in) { return (in + 3) / 4; }
+inline int64_t quantized_panel_code_bytes(int64_t out, int64_t in, int bits) {
+  return packed_linear_floats(out, quantized_quads(in) * 4) * bits / 8;
+}
 inline int64_t quantized_panel_scale_floats(int64_t out, int64_t in, int64_t group) { return packed_linear_floats(out, in) / group; }
-inline int64_t quantized_panel_scratch_floats(int64_t in) { return kQuantizedPanelBlock * kLinearPanel * in; }
+inline int64_t quantized_panel_scratch_floats(int64_t in) { return kQuantizedPanelBlock * kLinearPanel * (in + 4); }
 void pack_quantized_linear(const uint8_t* payload, const float* scale, int64_t out, int64_t in, int bits, int64_t group, uint8_t* codes,
                            float* scales);
+
+// The int8 GEMM's dynamic activation quantization, per row of x: the range [lo, hi] of the row
+// with 0 included, s = (hi - lo) / 255 (1 when the row is all zeros), inv = 1 / s,
+// z = nearbyint(-lo * inv) (0..255) and q[k] = clamp(nearbyint(x[k] * inv) + z, 0, 255), all in
+// f32 round-to-nearest-even, so x[k] ~ s * (q[k] - z). Asymmetric rather than symmetric: VPDPBUSD
+// multiplies unsigned by signed bytes, so a u8 activation with a zero point is the instruction's
+// own form (the zero point costs one column sum per weight, exact in integers), and it spends all
+// 256 levels on the row's actual range (post-SwiGLU rows are far from symmetric). The s32 sum of a
+// segment, sum (q - z) * code, is exact for segments up to 65536 inputs.
+// Per output: acc = 0; for each segment (int4: a scale group; int8: kInt8SegmentInputs inputs)
+// acc = fma(float(s32 segment sum), weight scale, acc); y = fma(acc, s, bias or 0).
+inline constexpr int64_t kInt8SegmentInputs = 2048;
+void quantize_activation_row(const float* x, int64_t in, uint8_t* q, float* scale, int32_t* zero);
 
 // y[rows, out] = x[rows, in] * w[out, in]^T (+ bias[out] when not null). Fast: each element is
 // the sequential dot product over k (fused multiply-add where the ISA has it) plus bias, so a row
@@ -66,8 +89,9 @@ inline constexpr int64_t kGemmRowTile = 6;
 inline int64_t round_up_rows(int64_t rows) { return (rows + kGemmRowTile - 1) / kGemmRowTile * kGemmRowTile; }
 // linear with a context: x repacked once (all threads), output columns split between threads;
 // quantized weights dequantized per column tile into each thread's panel block.
+// (The int8 GEMM keeps each row's u8 codes, scale and zero point in the first part.)
 inline int64_t linear_context_scratch_floats(int64_t rows, int64_t in, int threads) {
-  return round_up_rows(rows) * in + threads * quantized_panel_scratch_floats(in);
+  return round_up_rows(rows) * (in + 4) + threads * quantized_panel_scratch_floats(in);
 }
 void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y,
             const ExecContext& context);
@@ -83,8 +107,32 @@ inline int64_t bf16_pairs(int64_t in) { return (in + 1) / 2; }
 inline int64_t packed_bf16_linear_elements(int64_t out, int64_t in) { return (out + kLinearPanel - 1) / kLinearPanel * kLinearPanel * bf16_pairs(in) * 2; }
 void pack_bf16_linear_weights(const float* w, int64_t out, int64_t in, uint16_t* packed);       // rounds to bf16
 void pack_bf16_linear_weights(const uint16_t* w, int64_t out, int64_t in, uint16_t* packed);    // bf16 bits as they are
-// Whether the bf16 GEMM runs on AVX512-BF16 instructions in this build on this CPU (else the portable path).
+// Whether the bf16 GEMM runs on AVX512-BF16 instructions on the active ISA path (else the portable path).
 bool bf16_gemm_uses_avx512();
+
+// --- ISA paths. One binary carries every path (runtime/kernels/isa_*.cpp, each compiled for its
+// ISA); the best one the CPU has (CPUID, asked once) is chosen on first use, or the one named by
+// the environment variable LOOPVLA_ISA (portable|avx2|avx512|avx512bf16). The paths:
+//   portable    x86-64 baseline (SSE2): f32 GEMM and attention without fused multiply-adds,
+//               the bf16 and int8 GEMMs on portable integer / fma code
+//   avx2        AVX2 + FMA: 8-lane f32 GEMM and attention
+//   avx512      AVX-512 F/BW/DQ/VL: 16-lane f32 GEMM and attention
+//   avx512bf16  avx512 + AVX512-BF16 + AVX512-VNNI: bf16 GEMM on VDPBF16PS, int8 on VPDPBUSD
+// Bits: avx2, avx512 and avx512bf16 compute the f32 kernels with the same fused multiply-add
+// chains (identical bits); portable has no FMA (within tolerance, not identical). The bf16 and
+// int8 GEMMs give the same bits on every path. (No AMX path: this machine has no AMX to test one.)
+enum class Isa : uint8_t { kPortable, kAvx2, kAvx512, kAvx512Bf16 };
+inline constexpr Isa kAllIsas[] = {Isa::kPortable, Isa::kAvx2, Isa::kAvx512, Isa::kAvx512Bf16};
+const char* isa_name(Isa isa);
+// The path named `name`; InputError naming the value and the accepted ones when there is none.
+Isa parse_isa(const std::string& name);
+bool isa_supported(Isa isa);  // by this CPU (and this build: non-x86 builds have portable only)
+Isa best_isa();               // the best supported path
+// The path kernels run on: set_isa's, else LOOPVLA_ISA's (read once; InputError when unknown or
+// not supported by this CPU), else best_isa().
+Isa active_isa();
+// Forces a path for the whole process (tests, benchmarks); InputError when the CPU lacks it.
+void set_isa(Isa isa);
 
 // y = x / sqrt(mean(x^2) + eps) * gamma, per row of `dim` elements.
 void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, double eps, float* y);

@@ -3,20 +3,51 @@
 # (codegen embeds the files named here), so adding a runtime source edits only this file.
 # Paths are relative to runtime/.
 
-# Kernels compiled for the target ISA (LOOPVLA_FAST_KERNEL_OPTIONS: the vector paths).
+# The ISA paths (runtime/kernels.h, "ISA paths"): the same kernel sources compiled once per path,
+# each translation unit for its ISA; the kernels pick one at run time (kernels/isa.cpp).
 set(LOOPVLA_RUNTIME_ISA_KERNELS
-  kernels/attention.cpp
-  kernels/linear.cpp
-  kernels/linear_bf16.cpp
+  kernels/isa_portable.cpp
+  kernels/isa_avx2.cpp
+  kernels/isa_avx512.cpp
+  kernels/isa_avx512bf16.cpp
 )
 # Kernels compiled portably (LOOPVLA_KERNEL_OPTIONS).
 set(LOOPVLA_RUNTIME_PORTABLE_KERNELS
+  kernels/attention.cpp
   kernels/bf16.cpp
   kernels/elementwise.cpp
+  kernels/isa.cpp
+  kernels/linear.cpp
   kernels/reference.cpp
   kernels/rope.cpp
   kernels/rows.cpp
 )
+# Each x86-64 path's instruction sets (elsewhere every path compiles portably).
+set(LOOPVLA_ISA_OPTIONS_avx2 -mavx2 -mfma)
+set(LOOPVLA_ISA_OPTIONS_avx512 ${LOOPVLA_ISA_OPTIONS_avx2} -mavx512f -mavx512bw -mavx512dq -mavx512vl)
+set(LOOPVLA_ISA_OPTIONS_avx512bf16 ${LOOPVLA_ISA_OPTIONS_avx512} -mavx512bf16 -mavx512vnni)
+# Sets the kernels' per-file compile options in the calling directory, for the files as the
+# caller's LOOPVLA_RUNTIME_*_KERNELS lists name them: `base` on all (what fixes the arithmetic),
+# each path's instruction sets on its file, `extra` (LOOPVLA_FAST_KERNEL_OPTIONS) on the paths.
+# Used by runtime/CMakeLists.txt and by every generated project, so both compile the same bits.
+function(loopvla_kernel_options base extra)
+  set_source_files_properties(${LOOPVLA_RUNTIME_PORTABLE_KERNELS} PROPERTIES COMPILE_OPTIONS "${base}")
+  set(x86 OFF)
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+    set(x86 ON)
+  endif()
+  foreach(file ${LOOPVLA_RUNTIME_ISA_KERNELS})
+    set(options ${base})
+    foreach(isa avx512bf16 avx512 avx2)
+      if(x86 AND file MATCHES "isa_${isa}\\.cpp$")
+        list(APPEND options ${LOOPVLA_ISA_OPTIONS_${isa}})
+        break()
+      endif()
+    endforeach()
+    list(APPEND options ${extra})
+    set_source_files_properties(${file} PROPERTIES COMPILE_OPTIONS "${options}")
+  endforeach()
+endfunction()
 # libpolicy.a beyond the kernels: what policy_step needs at run time.
 set(LOOPVLA_RUNTIME_POLICY_SOURCES
   halting.cpp
@@ -55,8 +86,14 @@ set(LOOPVLA_RUNTIME_HEADERS
   halting.h
   host_tensor.h
   kernels.h
+  kernels/attention_fast.inc
   kernels/bf16_math.h
+  kernels/gemm_bf16.inc
+  kernels/gemm_driver.h
+  kernels/gemm_f32.inc
+  kernels/gemm_int8.inc
   kernels/internal.h
+  kernels/isa_table.inc
   kernels/simd.h
   mapped_file.h
   packed_weights.h

@@ -86,48 +86,7 @@ TEST(Kernels, GateUpSwigluEqualsLinearThenSiluTimesUp) {
   }
 }
 
-// A quantized weight kept quantized (panel codes + scales, dequantized a block at a time inside
-// linear) multiplies to the same bits as its dequantized f32 weight packed once.
-TEST(Kernels, QuantizedPanelsGiveTheDequantizedWeightsBits) {
-  struct Case {
-    int bits;
-    int64_t in, group;
-  };
-  for (const Case& q : {Case{8, 77, 77}, Case{4, 64, 32}, Case{4, 128, 64}}) {
-    for (int64_t out : {5, 33, 70, 96}) {
-      SplitMix64 rng(static_cast<uint64_t>(out * 131 + q.bits));
-      std::vector<uint8_t> payload(static_cast<size_t>(out * q.in * q.bits / 8));
-      for (uint8_t& b : payload) b = static_cast<uint8_t>(rng.next());
-      const auto scale = random_values(static_cast<size_t>(out * q.in / q.group), 21, 0.05f);
-      std::vector<float> plain(static_cast<size_t>(out * q.in));
-      if (q.bits == 8) kernels::dequantize_int8(payload.data(), scale.data(), out, q.in, plain.data());
-      else kernels::dequantize_int4(payload.data(), scale.data(), out, q.in, q.group, plain.data());
-      const Weights dense(plain, out, q.in);
-      std::vector<uint8_t> codes(static_cast<size_t>(kernels::quantized_panel_code_bytes(out, q.in, q.bits)));
-      std::vector<float> scales(static_cast<size_t>(kernels::quantized_panel_scale_floats(out, q.in, q.group)));
-      std::vector<float> panel_scratch(static_cast<size_t>(kernels::quantized_panel_scratch_floats(q.in)));
-      kernels::pack_quantized_linear(payload.data(), scale.data(), out, q.in, q.bits, q.group, codes.data(), scales.data());
-      kernels::LinearWeights quantized;
-      quantized.quantized = {codes.data(), scales.data(), q.bits, q.group, panel_scratch.data()};
-      for (int64_t rows : {1, 7, 13}) {
-        const auto x = random_values(static_cast<size_t>(rows * q.in), 22);
-        const auto bias = random_values(static_cast<size_t>(out), 23);
-        std::vector<float> want(static_cast<size_t>(rows * out)), got(want.size());
-        kernels::linear(kernels::Mode::kFast, x.data(), rows, q.in, dense.view(), out, bias.data(), want.data());
-        kernels::linear(kernels::Mode::kFast, x.data(), rows, q.in, quantized, out, bias.data(), got.data());
-        ASSERT_EQ(std::memcmp(want.data(), got.data(), want.size() * sizeof(float)), 0) << "int" << q.bits << " out " << out << " rows " << rows;
-      }
-      if (out % 2 != 0) continue;
-      const int64_t rows = 20, f = out / 2;
-      const auto x = random_values(static_cast<size_t>(rows * q.in), 24);
-      std::vector<float> want(static_cast<size_t>(rows * f)), got(want.size());
-      std::vector<float> scratch(static_cast<size_t>(kernels::gate_up_swiglu_scratch_floats(f)));
-      kernels::gate_up_swiglu(kernels::Mode::kFast, x.data(), rows, q.in, dense.view(), f, nullptr, scratch.data(), want.data());
-      kernels::gate_up_swiglu(kernels::Mode::kFast, x.data(), rows, q.in, quantized, f, nullptr, scratch.data(), got.data());
-      ASSERT_EQ(std::memcmp(want.data(), got.data(), want.size() * sizeof(float)), 0) << "gate_up int" << q.bits << " out " << out;
-    }
-  }
-}
+// (Quantized weights run on the int8 GEMM: tests/kernels_int8_test.cpp.)
 
 TEST(Kernels, RowKernelsMoveTheRowsAsked) {
   const std::vector<int64_t> ids = {5, 9, 7, 9, 3, 7};

@@ -99,34 +99,7 @@ TEST(KernelsThreaded, LinearIsTheSameBitsForAnyThreadCount) {
   }
 }
 
-TEST(KernelsThreaded, QuantizedLinearIsTheDequantizedBitsForAnyThreadCount) {
-  const int64_t rows = 29, in = 640, out = 150, group = 32;
-  for (int bits : {8, 4}) {
-    SplitMix64 rng(static_cast<uint64_t>(bits));
-    std::vector<uint8_t> payload(static_cast<size_t>(out * in * bits / 8));
-    for (uint8_t& b : payload) b = static_cast<uint8_t>(rng.next());
-    const int64_t g = bits == 8 ? in : group;
-    const auto scale = random_values(static_cast<size_t>(out * in / g), 21, 0.05f);
-    std::vector<float> plain(static_cast<size_t>(out * in)), packed(static_cast<size_t>(kernels::packed_linear_floats(out, in)));
-    if (bits == 8) kernels::dequantize_int8(payload.data(), scale.data(), out, in, plain.data());
-    else kernels::dequantize_int4(payload.data(), scale.data(), out, in, g, plain.data());
-    kernels::pack_linear_weights(plain.data(), out, in, packed.data());
-    std::vector<uint8_t> codes(static_cast<size_t>(kernels::quantized_panel_code_bytes(out, in, bits)));
-    std::vector<float> scales(static_cast<size_t>(kernels::quantized_panel_scale_floats(out, in, g)));
-    kernels::pack_quantized_linear(payload.data(), scale.data(), out, in, bits, g, codes.data(), scales.data());
-    kernels::LinearWeights quantized;
-    quantized.quantized = {codes.data(), scales.data(), bits, g, nullptr};
-    const auto x = random_values(static_cast<size_t>(rows * in), 22);
-    std::vector<float> want(static_cast<size_t>(rows * out));
-    kernels::linear(Mode::kFast, x.data(), rows, in, {plain.data(), packed.data()}, out, nullptr, want.data());
-    Contexts contexts([&](int t) { return kernels::linear_context_scratch_floats(rows, in, t); });
-    for (int i = 0; i < 3; ++i) {
-      std::vector<float> got(want.size());
-      kernels::linear(Mode::kFast, x.data(), rows, in, quantized, out, nullptr, got.data(), contexts[i]);
-      ASSERT_TRUE(same_bits(want, got)) << "int" << bits << " threads " << i + 1;
-    }
-  }
-}
+// (The int8 GEMM's thread counts: tests/kernels_int8_test.cpp.)
 
 TEST(KernelsThreaded, GateUpSwigluIsTheSingleThreadedBits) {
   const int64_t rows = 300, in = 130, f = 70;  // rows span two context blocks

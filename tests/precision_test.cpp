@@ -1,8 +1,8 @@
 // Threads and precision in the interpreter: outputs bit-identical for 1, 2 and 3 threads (f32,
 // int8 and bf16 loop models); cast_bf16 retypes exactly the decoder-layer linear weights and
-// records the precision; bf16 against f32 on the `small` synth loop model within issue 13's
-// budgets (action cosine >= 0.999 per iteration, |delta s| <= 2e-3), checked through verify's
-// JSON report.
+// records the precision; bf16 and int8 (int8 x int8 GEMM) against f32 on the `small` synth loop
+// model within issue 13's budgets (action cosine >= 0.999 resp. 0.995 per iteration, |delta s| <=
+// 2e-3), checked through verify's JSON report.
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -99,13 +99,14 @@ TEST(Precision, CastBf16RetypesDecoderLinearsOnlyAndIsRecorded) {
   EXPECT_EQ(config["optimize"]["precision"], "bf16");
 }
 
-// The issue's budget, measured with the commands a user runs (synth small seed 1, default convert,
-// optimize --precision bf16, verify --random-inputs --seed 3 --seq-len 64), every iteration run
-// (--recipe optimal; the default adaptive recipe stops after one on this model).
-TEST(Precision, Bf16MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) {
+// The issue's budgets, measured with the commands a user runs (synth small seed 1, default convert,
+// optimize with the flags, verify --random-inputs --seed 3 --seq-len 64), every iteration run
+// (--recipe optimal; the default adaptive recipe stops after one on this model): per iteration the
+// action cosine and the largest halting-score difference against the f32 model.
+void expect_within_budget(const std::string& optimize_flags, double min_cosine, double max_halting) {
   const test::ScratchDir dir;
   const std::string d = dir.file("d"), l = dir.file("l.safetensors"), b = dir.file("b.safetensors"), json = dir.file("report.json");
-  for (const std::string& command : {"synth --preset small --seed 1 -o " + d, "convert " + d + " -o " + l, "optimize " + l + " -o " + b + " --precision bf16"}) {
+  for (const std::string& command : {"synth --preset small --seed 1 -o " + d, "convert " + d + " -o " + l, "optimize " + l + " -o " + b + " " + optimize_flags}) {
     const auto r = test::run_cli(command);
     ASSERT_EQ(r.exit_code, 0) << command << "\n" << r.output;
   }
@@ -117,17 +118,22 @@ TEST(Precision, Bf16MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) {
   for (const auto& c : report.at("iterations")) {
     const std::string name = c.at("name");
     if (name.rfind("actions", 0) == 0) {
-      EXPECT_GE(c.at("cosine").get<double>(), 0.999) << name;
+      EXPECT_GE(c.at("cosine").get<double>(), min_cosine) << optimize_flags << " " << name;
       ++actions;
     }
     if (name.rfind("halting_s", 0) == 0) {
-      EXPECT_LE(c.at("max_abs").get<double>(), 2e-3) << name;
+      EXPECT_LE(c.at("max_abs").get<double>(), max_halting) << optimize_flags << " " << name;
       ++halting;
     }
   }
   EXPECT_EQ(actions, 8) << r.output;  // convert's default 8 iterations
   EXPECT_EQ(actions, halting);
 }
+
+TEST(Precision, Bf16MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) { expect_within_budget("--precision bf16", 0.999, 2e-3); }
+
+// int8 weights (per output row) times int8 activations (per row, dynamic): cosine >= 0.995.
+TEST(Precision, Int8MeetsTheActionCosineAndHaltingBudgetsOnTheSmallModel) { expect_within_budget("--quantize int8", 0.995, 2e-3); }
 
 }  // namespace
 }  // namespace loopvla

@@ -1,4 +1,6 @@
-// The two implementations behind each dispatched kernel of runtime/kernels.h.
+// The implementations behind the dispatched kernels of runtime/kernels.h: the scalar reference
+// (reference.cpp, bf16.cpp) and one table of fast kernels per ISA path (isa_*.cpp, each the same
+// sources compiled for its ISA, runtime/kernels/isa_table.inc).
 #pragma once
 
 #include "runtime/kernels.h"
@@ -14,18 +16,34 @@ void linear_bf16(const float* x, int64_t rows, int64_t in, const uint16_t* packe
                  int64_t col_end);
 }  // namespace reference
 
-namespace fast {
-void linear_packed(const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias, float* y);
-void linear_quantized(const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out, const float* bias, float* y);
-void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
-               int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch);
-// Threaded (runtime/exec_context.h): x repacked into the context's scratch, columns split.
-void linear_packed(const ExecContext& c, const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias, float* y);
-void linear_quantized(const ExecContext& c, const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out, const float* bias,
-                      float* y);
-// AVX512-BF16 where built for it and mode is kFast, else the portable path (the same bits).
-void linear_bf16(const ExecContext& c, Mode mode, const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out,
-                 const float* bias, float* y);
-}  // namespace fast
+// One ISA path's fast kernels (signatures as the entry points in kernels.h that call them).
+struct IsaKernels {
+  Isa isa;
+  void (*linear_packed)(const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias, float* y);
+  void (*linear_packed_threaded)(const ExecContext& c, const float* x, int64_t rows, int64_t in, const float* packed, int64_t out,
+                                 const float* bias, float* y);
+  void (*linear_int8)(const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out, const float* bias, float* y);
+  void (*linear_int8_threaded)(const ExecContext& c, const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out,
+                               const float* bias, float* y);
+  // kFast: this path's bf16 GEMM; kReference: the portable one (the same bits), threaded alike.
+  void (*linear_bf16)(const ExecContext& c, Mode mode, const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out,
+                      const float* bias, float* y);
+  bool bf16_uses_avx512;
+  // Query heads [h_begin, h_end) of the fast attention; scratch: attention_scratch_floats.
+  void (*attention_heads)(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads, int64_t kv_heads,
+                          int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch,
+                          int64_t h_begin, int64_t h_end);
+  void (*quantize_activation_row)(const float* x, int64_t in, uint8_t* q, float* scale, int32_t* zero);
+};
+
+// The table of the active path (active_isa()).
+const IsaKernels& fast_kernels();
+
+// Each path's table (isa_portable.cpp, isa_avx2.cpp, isa_avx512.cpp, isa_avx512bf16.cpp); on a
+// build for another architecture the x86 ones are the portable table.
+namespace isa_portable { extern const IsaKernels kTable; }
+namespace isa_avx2 { extern const IsaKernels kTable; }
+namespace isa_avx512 { extern const IsaKernels kTable; }
+namespace isa_avx512bf16 { extern const IsaKernels kTable; }
 
 }  // namespace loopvla::kernels

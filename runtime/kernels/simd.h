@@ -1,16 +1,22 @@
 // The vector type the fast kernels compute with: GCC/Clang vector extensions, mapped onto the ISA
-// the including file is built for (AVX-512: 16 lanes; else 8, AVX2/FMA or SSE pairs). Only files
-// compiled with the ISA kernel options (runtime/sources.cmake) include it.
+// the including translation unit is built for (AVX-512: 16 lanes; AVX2/FMA: 8; SSE on the
+// portable path: 4). Only the ISA paths' translation units (isa_*.cpp) include it.
 #pragma once
 
 #include <cstring>
 
-namespace loopvla::kernels::fast {
+// An unnamed namespace: every ISA path's translation unit keeps its own copy (the avx512 and
+// avx512bf16 paths both have 16-lane vectors; a shared inline function could be merged by the
+// linker, letting one path's instructions into another).
+namespace loopvla::kernels::simd {
+namespace {
 
 #if defined(__AVX512F__)
 constexpr int kLanes = 16;
-#else
+#elif defined(__AVX__)
 constexpr int kLanes = 8;
+#else
+constexpr int kLanes = 4;  // SSE: wider generic vectors would change the (internal) calling convention
 #endif
 using Vec = float __attribute__((vector_size(kLanes * sizeof(float))));
 
@@ -20,4 +26,5 @@ inline Vec load(const float* p) {
   return v;
 }
 
-}  // namespace loopvla::kernels::fast
+}  // namespace
+}  // namespace loopvla::kernels::simd

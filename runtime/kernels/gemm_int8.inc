@@ -1,0 +1,336 @@
+// The int8 x int8 GEMM (scheme in runtime/kernels.h, quantize_activation_row): each row of x is
+// quantized to u8 codes with a scale and zero point, the weight codes (pack_quantized_linear's
+// VNNI order; int4 unpacked to s8 per column tile) are multiplied in s32 per segment, the zero
+// point is removed with the codes' column sums (exact integers), and the segment sums are rescaled
+// in f32 with fused multiply-adds. The loop nest is gemm_driver.h's: column tiles of 2 panels
+// (each thread a contiguous range) -> k blocks of one int8 segment (2048 inputs: the tile's 128 KB
+// of codes stay in L2) -> row tiles of 6 rows.
+//
+// Two register tiles with the same arithmetic: VPDPBUSD (AVX512-VNNI: 6 rows x 64 outputs, 24 zmm
+// of s32) and a portable one (plain integer loops the compiler vectorizes). Integer sums are exact
+// and the float steps are the same correctly rounded operations in the same order, so every path
+// gives the same bits, whatever the thread count and whichever rows are computed together.
+// Included by isa_table.inc inside one ISA path's namespace; never allocates.
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "runtime/kernels/gemm_driver.h"
+#include "runtime/kernels/internal.h"
+
+#if defined(__AVX512VNNI__) && defined(__AVX512BW__) && defined(__AVX512F__)
+#include <immintrin.h>
+#define LOOPVLA_AVX512_VNNI 1
+#endif
+
+namespace loopvla::kernels::LOOPVLA_ISA_NAMESPACE {
+namespace {
+namespace int8_gemm {
+
+constexpr int kTileRows = 6;
+constexpr int kTilePanels = static_cast<int>(kQuantizedPanelBlock);
+constexpr int64_t kTileOutputs = kTilePanels * kLinearPanel;
+constexpr int64_t kQuadBytes = kLinearPanel * 4;              // one panel's codes for one quad of inputs
+constexpr int64_t kBlockQuads = kInt8SegmentInputs / 4;       // the k block: one int8 segment
+constexpr int64_t kRowMetaBytes = sizeof(float) + sizeof(int32_t);  // a quantized row's scale and zero point
+static_assert(kGemmRowTile % kTileRows == 0, "the quantized x is padded to kGemmRowTile rows");
+
+// Scratch is float storage used as bytes: values go in and out by memcpy.
+template <class T>
+T load_at(const std::byte* p) {
+  T v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+template <class T>
+void store_at(std::byte* p, T v) {
+  std::memcpy(p, &v, sizeof v);
+}
+
+// quantize_activation_row's scheme (kernels.h), written so every ISA gives the same bits.
+void quantize_row(const float* x, int64_t in, uint8_t* q, float* scale, int32_t* zero) {
+  float lo = 0.0f, hi = 0.0f;
+  for (int64_t k = 0; k < in; ++k) {
+    lo = x[k] < lo ? x[k] : lo;
+    hi = x[k] > hi ? x[k] : hi;
+  }
+  const float range = hi - lo;
+  const float s = range > 0.0f ? range / 255.0f : 1.0f;
+  const float inv = 1.0f / s;
+  float zf = std::nearbyint(-lo * inv);
+  zf = zf > 255.0f ? 255.0f : zf;  // (cannot exceed 255 but for rounding at the edge)
+  for (int64_t k = 0; k < in; ++k) {
+    float t = std::nearbyint(x[k] * inv) + zf;
+    t = t >= 0.0f ? t : 0.0f;  // NaN to 0 too
+    t = t <= 255.0f ? t : 255.0f;
+    q[k] = static_cast<uint8_t>(t);
+  }
+  for (int64_t k = in; k < quantized_quads(in) * 4; ++k) q[k] = 0;
+  *scale = s;
+  *zero = static_cast<int32_t>(zf);
+}
+
+// x quantized: `rows` rows (a multiple of kTileRows; rows past `valid` all zero codes) of
+// `stride` bytes, then each row's scale and zero point.
+struct QuantizedX {
+  std::byte* codes = nullptr;
+  int64_t stride = 0;
+  int64_t rows = 0;
+  std::byte* meta() const { return codes + rows * stride; }
+  static int64_t bytes(int64_t rows, int64_t in) { return rows * (quantized_quads(in) * 4 + kRowMetaBytes); }
+};
+
+// Rows [begin, end) of x (end <= the padded rows) into qx.
+void quantize_rows(const float* x, int64_t valid, int64_t in, int64_t begin, int64_t end, const QuantizedX& qx) {
+  for (int64_t r = begin; r < end; ++r) {
+    auto* codes = reinterpret_cast<uint8_t*>(qx.codes + r * qx.stride);
+    float s = 1.0f;
+    int32_t z = 0;
+    if (r < valid) {
+      quantize_row(x + r * in, in, codes, &s, &z);
+    } else {
+      std::memset(codes, 0, static_cast<size_t>(qx.stride));
+    }
+    store_at(qx.meta() + r * kRowMetaBytes, s);
+    store_at(qx.meta() + r * kRowMetaBytes + sizeof(float), z);
+  }
+}
+
+// What a call multiplies by (one row block of x at a time for the single-threaded call).
+struct Problem {
+  const QuantizedPanels& q;
+  int64_t in, quads, out;
+  int64_t segment_quads;  // int8: kBlockQuads; int4: one scale group
+  int64_t segments() const { return (quads + segment_quads - 1) / segment_quads; }
+  int64_t groups() const { return in / q.group; }
+  // Working bytes of one column tile: int4 codes unpacked to s8, then the column sums.
+  int64_t unpacked_bytes() const { return q.bits == 4 ? kTilePanels * quads * kQuadBytes : 0; }
+  int64_t tile_scratch_bytes() const { return unpacked_bytes() + segments() * kTileOutputs * static_cast<int64_t>(sizeof(int32_t)); }
+};
+
+Problem problem(const QuantizedPanels& q, int64_t in, int64_t out) {
+  return {q, in, quantized_quads(in), out, q.bits == 8 ? kBlockQuads : q.group / 4};
+}
+
+// One register tile's operands: the tile's s8 codes (panel_stride bytes apart), its column sums
+// [segment][64] and scales (panel stride groups * 32), rows [row0, row0 + 6) of qx, y and bias at
+// the tile's first column.
+struct Tile {
+  const Problem& p;
+  const int8_t* w;
+  int64_t panel_stride;
+  const std::byte* column_sums;
+  const float* scales;
+  int panels;
+  int64_t width;
+  const QuantizedX& qx;
+  float* y;
+  int64_t ldy;
+  const float* bias;
+  int32_t column_sum(int64_t segment, int64_t c) const { return load_at<int32_t>(column_sums + (segment * kTileOutputs + c) * 4); }
+  const float* segment_scales(int64_t segment, int panel) const {
+    const int64_t group = p.q.bits == 8 ? 0 : segment;
+    return scales + (panel * p.groups() + group) * kLinearPanel;
+  }
+  float row_scale(int64_t row) const { return load_at<float>(qx.meta() + row * kRowMetaBytes); }
+  int32_t row_zero(int64_t row) const { return load_at<int32_t>(qx.meta() + row * kRowMetaBytes + sizeof(float)); }
+};
+
+// The portable register tile: per row, per segment the s32 sums of 4-input quads (contiguous
+// codes, vectorizable), then acc = fma(float(sum - z * column sum), scale, acc).
+[[maybe_unused]] void portable_tile(const Tile& t, int64_t q0, int64_t nq, bool first, bool last, int64_t row0, int rows) {
+  const int64_t outputs = t.panels * kLinearPanel;
+  for (int r = 0; r < rows; ++r) {
+    const int64_t row = row0 + r;
+    const auto* xr = reinterpret_cast<const uint8_t*>(t.qx.codes + row * t.qx.stride);
+    const int32_t z = t.row_zero(row);
+    float part[kTileOutputs] = {};
+    if (!first) std::memcpy(part, t.y + r * t.ldy, static_cast<size_t>(t.width) * sizeof(float));
+    for (int64_t s0 = q0; s0 < q0 + nq; s0 += t.p.segment_quads) {
+      const int64_t s1 = std::min(s0 + t.p.segment_quads, q0 + nq), segment = s0 / t.p.segment_quads;
+      for (int panel = 0; panel < t.panels; ++panel) {
+        int32_t lanes[kQuadBytes] = {};  // [output][j]
+        for (int64_t q = s0; q < s1; ++q) {
+          const int8_t* wq = t.w + panel * t.panel_stride + q * kQuadBytes;
+          int32_t xq[kQuadBytes];
+          for (int64_t i = 0; i < kQuadBytes; ++i) xq[i] = xr[4 * q + i % 4];
+          for (int64_t i = 0; i < kQuadBytes; ++i) lanes[i] += xq[i] * wq[i];
+        }
+        const float* sw = t.segment_scales(segment, panel);
+        for (int64_t c = 0; c < kLinearPanel; ++c) {
+          const int32_t sum = lanes[4 * c] + lanes[4 * c + 1] + lanes[4 * c + 2] + lanes[4 * c + 3];
+          const int64_t o = panel * kLinearPanel + c;
+          part[o] = std::fma(static_cast<float>(sum - z * t.column_sum(segment, o)), sw[c], part[o]);
+        }
+      }
+    }
+    if (!last) {
+      std::memcpy(t.y + r * t.ldy, part, static_cast<size_t>(t.width) * sizeof(float));
+      continue;
+    }
+    const float s = t.row_scale(row);
+    for (int64_t c = 0; c < std::min(outputs, t.width); ++c) t.y[r * t.ldy + c] = std::fma(part[c], s, t.bias != nullptr ? t.bias[c] : 0.0f);
+  }
+}
+
+#if defined(LOOPVLA_AVX512_VNNI)
+__mmask16 lane_mask(int64_t cols, int v) {
+  const int64_t n = cols - v * 16;
+  return n >= 16 ? __mmask16(0xffff) : n <= 0 ? __mmask16(0) : static_cast<__mmask16>((1u << n) - 1);
+}
+
+// The VPDPBUSD register tile: 6 rows x P panels (2 zmm of 16 outputs x 4 inputs per panel and
+// quad), s32 accumulators in registers, the f32 partial sums in `part` (L1) per segment.
+template <int P>
+void vnni_tile(const Tile& t, int64_t q0, int64_t nq, bool first, bool last, int64_t row0, int rows) {
+  constexpr int V = 2 * P;
+  __mmask16 mask[V];
+  for (int v = 0; v < V; ++v) mask[v] = lane_mask(t.width, v);
+  __m512 part[kTileRows][V];
+  int32_t z[kTileRows];
+  for (int r = 0; r < kTileRows; ++r) {
+    z[r] = t.row_zero(row0 + r);
+    for (int v = 0; v < V; ++v) part[r][v] = (first || r >= rows) ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(mask[v], t.y + r * t.ldy + v * 16);
+  }
+  const std::byte* x = t.qx.codes + row0 * t.qx.stride;
+  for (int64_t s0 = q0; s0 < q0 + nq; s0 += t.p.segment_quads) {
+    const int64_t s1 = std::min(s0 + t.p.segment_quads, q0 + nq), segment = s0 / t.p.segment_quads;
+    __m512i acc[kTileRows][V];
+    for (int r = 0; r < kTileRows; ++r) {
+      for (int v = 0; v < V; ++v) acc[r][v] = _mm512_setzero_si512();
+    }
+    for (int64_t q = s0; q < s1; ++q) {
+      __m512i b[V];
+      for (int v = 0; v < V; ++v) b[v] = _mm512_loadu_si512(t.w + (v / 2) * t.panel_stride + q * kQuadBytes + (v % 2) * 64);
+      for (int r = 0; r < kTileRows; ++r) {
+        const __m512i a = _mm512_set1_epi32(load_at<int32_t>(x + r * t.qx.stride + 4 * q));
+        for (int v = 0; v < V; ++v) acc[r][v] = _mm512_dpbusd_epi32(acc[r][v], a, b[v]);
+      }
+    }
+    __m512i sums[V];
+    __m512 scales[V];
+    for (int v = 0; v < V; ++v) {
+      sums[v] = _mm512_loadu_si512(t.column_sums + (segment * kTileOutputs + v * 16) * 4);
+      scales[v] = _mm512_loadu_ps(t.segment_scales(segment, v / 2) + (v % 2) * 16);
+    }
+    for (int r = 0; r < kTileRows; ++r) {
+      const __m512i zr = _mm512_set1_epi32(z[r]);
+      for (int v = 0; v < V; ++v) {
+        const __m512i exact = _mm512_sub_epi32(acc[r][v], _mm512_mullo_epi32(zr, sums[v]));
+        // (the maskz form: GCC 12 warns falsely about the plain one's undefined source)
+        part[r][v] = _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(__mmask16(0xffff), exact), scales[v], part[r][v]);
+      }
+    }
+  }
+  for (int r = 0; r < rows; ++r) {
+    const __m512 s = _mm512_set1_ps(t.row_scale(row0 + r));
+    for (int v = 0; v < V; ++v) {
+      __m512 out = part[r][v];
+      if (last) out = _mm512_fmadd_ps(out, s, t.bias != nullptr ? _mm512_maskz_loadu_ps(mask[v], t.bias + v * 16) : _mm512_setzero_ps());
+      _mm512_mask_storeu_ps(t.y + r * t.ldy + v * 16, mask[v], out);
+    }
+  }
+}
+constexpr bool kUsesVnni = true;
+#else
+constexpr bool kUsesVnni = false;
+#endif
+
+void run_tile(const Tile& t, int64_t q0, int64_t nq, bool first, bool last, int64_t row0, int rows) {
+#if defined(LOOPVLA_AVX512_VNNI)
+  if (t.panels == kTilePanels) return vnni_tile<kTilePanels>(t, q0, nq, first, last, row0, rows);
+  return vnni_tile<1>(t, q0, nq, first, last, row0, rows);
+#else
+  portable_tile(t, q0, nq, first, last, row0, rows);
+#endif
+}
+
+// The tile's codes as s8: int8 in place; int4 expanded, each byte into two signed nibbles (low
+// first), into `scratch`.
+const int8_t* tile_codes(const Problem& p, const gemm::ColumnTile& c, std::byte* scratch) {
+  const int64_t panel_bytes = p.quads * kQuadBytes;
+  if (p.q.bits == 8) return reinterpret_cast<const int8_t*>(p.q.codes) + c.panel * panel_bytes;
+  const uint8_t* src = p.q.codes + c.panel * panel_bytes / 2;
+  auto* dst = reinterpret_cast<int8_t*>(scratch);
+  for (int64_t m = 0; m < c.panels * panel_bytes / 2; ++m) {
+    const int low = src[m] & 0xf, high = src[m] >> 4;
+    dst[2 * m] = static_cast<int8_t>((low ^ 8) - 8);
+    dst[2 * m + 1] = static_cast<int8_t>((high ^ 8) - 8);
+  }
+  return dst;
+}
+
+// Column sums [segment][64] of the tile's codes into `out` (int32).
+void column_sums(const Problem& p, const int8_t* w, int panels, std::byte* out) {
+  for (int64_t segment = 0; segment < p.segments(); ++segment) {
+    const int64_t s0 = segment * p.segment_quads, s1 = std::min(s0 + p.segment_quads, p.quads);
+    for (int panel = 0; panel < kTilePanels; ++panel) {
+      int32_t lanes[kQuadBytes] = {};
+      for (int64_t q = s0; q < s1 && panel < panels; ++q) {
+        const int8_t* wq = w + panel * p.quads * kQuadBytes + q * kQuadBytes;
+        for (int64_t i = 0; i < kQuadBytes; ++i) lanes[i] += wq[i];
+      }
+      for (int64_t c = 0; c < kLinearPanel; ++c) {
+        const int32_t sum = lanes[4 * c] + lanes[4 * c + 1] + lanes[4 * c + 2] + lanes[4 * c + 3];
+        store_at(out + (segment * kTileOutputs + panel * kLinearPanel + c) * 4, sum);
+      }
+    }
+  }
+}
+
+// Column tile ct for the rows of qx (y: those rows' outputs); tile_scratch: tile_scratch_bytes().
+void column_tile(const Problem& p, const QuantizedX& qx, int64_t valid_rows, int64_t ct, const float* bias, float* y, std::byte* tile_scratch) {
+  const gemm::ColumnTile c = gemm::column_tile_at(ct, kTilePanels, p.out);
+  const int8_t* w = tile_codes(p, c, tile_scratch);
+  std::byte* sums = tile_scratch + p.unpacked_bytes();
+  column_sums(p, w, c.panels, sums);
+  const Tile t{p, w, p.quads * kQuadBytes, sums, p.q.scales + c.panel * p.groups() * kLinearPanel, c.panels, c.width,
+               qx, y + c.col, p.out, bias != nullptr ? bias + c.col : nullptr};
+  const int64_t tiles = (valid_rows + kTileRows - 1) / kTileRows;
+  gemm::for_each_block(p.quads, kBlockQuads, tiles, [&](int64_t q0, int64_t nq, bool first, bool last, int64_t tile) {
+    const int64_t row0 = tile * kTileRows;
+    Tile at = t;
+    at.y = t.y + row0 * p.out;
+    run_tile(at, q0, nq, first, last, row0, static_cast<int>(std::min<int64_t>(kTileRows, valid_rows - row0)));
+  });
+}
+
+// Single-threaded: the panel scratch holds one column tile's working bytes and as many rows of
+// quantized x as fit (a multiple of 6; at least 48 by quantized_panel_scratch_floats' sizing).
+void linear_int8(const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out, const float* bias, float* y) {
+  const Problem p = problem(q, in, out);
+  auto* scratch = reinterpret_cast<std::byte*>(q.panel_scratch);
+  const int64_t tile_bytes = p.tile_scratch_bytes();
+  const int64_t left = quantized_panel_scratch_floats(in) * static_cast<int64_t>(sizeof(float)) - tile_bytes;
+  const int64_t block_rows = left / QuantizedX::bytes(kTileRows, in) * kTileRows;
+  for (int64_t first = 0; first < rows; first += block_rows) {
+    const int64_t valid = std::min(block_rows, rows - first);
+    const QuantizedX qx{scratch + tile_bytes, quantized_quads(in) * 4, round_up_rows(valid)};
+    quantize_rows(x + first * in, valid, in, 0, qx.rows, qx);
+    for (int64_t ct = 0; ct < gemm::column_tile_count(out, kTilePanels); ++ct) column_tile(p, qx, valid, ct, bias, y + first * out, scratch);
+  }
+}
+
+// Threaded: x quantized once into the context's scratch (all threads, by row tiles), then column
+// tiles split between threads, each with its own tile scratch past linear_context_scratch_floats'
+// first part.
+void linear_int8_threaded(const ExecContext& c, const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out,
+                          const float* bias, float* y) {
+  const Problem p = problem(q, in, out);
+  ThreadPool* pool = gemm::pool_for(c, rows, in, out);
+  const QuantizedX qx{reinterpret_cast<std::byte*>(c.scratch), quantized_quads(in) * 4, round_up_rows(rows)};
+  parallel_for(pool, qx.rows / kTileRows, [&](int64_t begin, int64_t end, int) {
+    quantize_rows(x, rows, in, begin * kTileRows, end * kTileRows, qx);
+  });
+  float* const tile_scratch = c.scratch + round_up_rows(rows) * (in + 4);
+  parallel_for(pool, gemm::column_tile_count(out, kTilePanels), [&](int64_t begin, int64_t end, int thread) {
+    auto* mine = reinterpret_cast<std::byte*>(tile_scratch + thread * quantized_panel_scratch_floats(in));
+    for (int64_t ct = begin; ct < end; ++ct) column_tile(p, qx, rows, ct, bias, y, mine);
+  });
+}
+
+}  // namespace int8_gemm
+}  // namespace
+}  // namespace loopvla::kernels::LOOPVLA_ISA_NAMESPACE
+
+#undef LOOPVLA_AVX512_VNNI

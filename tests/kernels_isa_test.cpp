@@ -1,0 +1,194 @@
+// Run-time ISA dispatch (runtime/kernels/isa.cpp): every path the CPU supports, set in-process
+// with kernels::set_isa and through LOOPVLA_ISA in the CLI.
+//   - f32 GEMM and attention: each path within the fast-vs-reference tolerance (2e-6 relative to
+//     the largest output); the FMA paths (avx2, avx512, avx512bf16) bit-identical to each other,
+//     since every output is the same fused multiply-add chain whatever the vector width;
+//   - bf16 GEMM: the same bits on every path (VDPBF16PS or the portable emulation);
+//   - names: unknown values and paths the CPU lacks are named errors; the CLI exits 2.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <vector>
+
+#include "runtime/error.h"
+#include "runtime/kernels.h"
+#include "runtime/random.h"
+#include "runtime/thread_pool.h"
+#include "tests/test_util.h"
+
+namespace loopvla {
+namespace {
+
+using kernels::Isa;
+using kernels::Mode;
+
+std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f) {
+  SplitMix64 rng(seed);
+  std::vector<float> v(n);
+  for (float& x : v) x = scale * rng.uniform_pm1();
+  return v;
+}
+
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+double max_relative_to_scale(const std::vector<float>& a, const std::vector<float>& b) {
+  double scale = 1e-30, worst = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    scale = std::max(scale, static_cast<double>(std::abs(b[i])));
+    worst = std::max(worst, static_cast<double>(std::abs(a[i] - b[i])));
+  }
+  return worst / scale;
+}
+
+std::vector<Isa> supported_paths() {
+  std::vector<Isa> out;
+  for (Isa isa : kernels::kAllIsas) {
+    if (kernels::isa_supported(isa)) out.push_back(isa);
+  }
+  return out;
+}
+
+bool has_fma(Isa isa) { return isa != Isa::kPortable; }
+
+// Restores the best path when a test ends, whatever it set.
+struct RestoreIsa {
+  ~RestoreIsa() { kernels::set_isa(kernels::best_isa()); }
+};
+
+TEST(KernelsIsa, EverySupportedPathRunsTheF32GemmAndFmaPathsAgreeBitForBit) {
+  const RestoreIsa restore;
+  std::printf("paths: ");
+  for (Isa isa : supported_paths()) std::printf("%s ", kernels::isa_name(isa));
+  std::printf("(best %s)\n", kernels::isa_name(kernels::best_isa()));
+  ThreadPool pool(2);
+  for (const auto& s : std::vector<std::vector<int64_t>>{{37, 1100, 97}, {6, 512, 64}, {13, 77, 33}}) {
+    const int64_t rows = s[0], in = s[1], out = s[2];
+    const auto x = random_values(static_cast<size_t>(rows * in), 1), w = random_values(static_cast<size_t>(out * in), 2, 0.1f);
+    const auto bias = random_values(static_cast<size_t>(out), 3);
+    std::vector<float> packed(static_cast<size_t>(kernels::packed_linear_floats(out, in)));
+    kernels::pack_linear_weights(w.data(), out, in, packed.data());
+    const kernels::LinearWeights weights{w.data(), packed.data()};
+    std::vector<float> ref(static_cast<size_t>(rows * out)), fma_bits;
+    kernels::linear(Mode::kReference, x.data(), rows, in, weights, out, bias.data(), ref.data());
+    std::vector<float> scratch(static_cast<size_t>(kernels::linear_context_scratch_floats(rows, in, 2)));
+    for (Isa isa : supported_paths()) {
+      kernels::set_isa(isa);
+      ASSERT_EQ(kernels::active_isa(), isa);
+      std::vector<float> single(ref.size()), threaded(ref.size());
+      kernels::linear(Mode::kFast, x.data(), rows, in, weights, out, bias.data(), single.data());
+      kernels::linear(Mode::kFast, x.data(), rows, in, weights, out, bias.data(), threaded.data(),
+                      {&pool, scratch.data(), static_cast<int64_t>(scratch.size())});
+      EXPECT_LE(max_relative_to_scale(single, ref), 2e-6) << kernels::isa_name(isa);
+      EXPECT_TRUE(same_bits(single, threaded)) << kernels::isa_name(isa);
+      if (!has_fma(isa)) continue;
+      if (fma_bits.empty()) fma_bits = single;
+      EXPECT_TRUE(same_bits(fma_bits, single)) << kernels::isa_name(isa) << " " << rows << "x" << in << "x" << out;
+    }
+  }
+}
+
+TEST(KernelsIsa, AttentionOnEveryPathAndFmaPathsAgreeBitForBit) {
+  const RestoreIsa restore;
+  const int64_t len = 45, q_heads = 4, kv_heads = 2;
+  for (int64_t dim : {int64_t{8}, int64_t{64}}) {
+    const auto q = random_values(static_cast<size_t>(len * q_heads * dim), 4, 2.0f);
+    const auto k = random_values(static_cast<size_t>(len * kv_heads * dim), 5, 2.0f);
+    const auto v = random_values(static_cast<size_t>(len * kv_heads * dim), 6);
+    const kernels::AttentionMask mask{kernels::MaskKind::kCausal, nullptr, false};
+    const float scale = 1.0f / std::sqrt(static_cast<float>(dim));
+    std::vector<float> ref(q.size()), fma_bits;
+    kernels::attention(Mode::kReference, q.data(), k.data(), v.data(), len, len, q_heads, kv_heads, dim, dim, scale, mask, ref.data(), nullptr);
+    std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(len, dim)));
+    for (Isa isa : supported_paths()) {
+      kernels::set_isa(isa);
+      std::vector<float> got(q.size());
+      kernels::attention(Mode::kFast, q.data(), k.data(), v.data(), len, len, q_heads, kv_heads, dim, dim, scale, mask, got.data(), scratch.data());
+      EXPECT_LE(max_relative_to_scale(got, ref), 2e-6) << kernels::isa_name(isa) << " head_dim " << dim;
+      if (!has_fma(isa)) continue;
+      if (fma_bits.empty()) fma_bits = got;
+      EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa) << " head_dim " << dim;
+    }
+  }
+}
+
+TEST(KernelsIsa, Bf16GemmIsTheSameBitsOnEveryPath) {
+  const RestoreIsa restore;
+  const int64_t rows = 19, in = 301, out = 70;
+  const auto x = random_values(static_cast<size_t>(rows * in), 7), w = random_values(static_cast<size_t>(out * in), 8, 0.1f);
+  std::vector<uint16_t> packed(static_cast<size_t>(kernels::packed_bf16_linear_elements(out, in)));
+  kernels::pack_bf16_linear_weights(w.data(), out, in, packed.data());
+  kernels::LinearWeights weights;
+  weights.bf16 = packed.data();
+  ThreadPool pool(3);
+  std::vector<float> scratch(static_cast<size_t>(kernels::linear_context_scratch_floats(rows, in, 3))), want(static_cast<size_t>(rows * out));
+  kernels::linear(Mode::kReference, x.data(), rows, in, weights, out, nullptr, want.data());
+  for (Isa isa : supported_paths()) {
+    kernels::set_isa(isa);
+    std::vector<float> got(want.size());
+    kernels::linear(Mode::kFast, x.data(), rows, in, weights, out, nullptr, got.data(), {&pool, scratch.data(), static_cast<int64_t>(scratch.size())});
+    EXPECT_TRUE(same_bits(want, got)) << kernels::isa_name(isa) << (kernels::bf16_gemm_uses_avx512() ? " (AVX512-BF16)" : " (portable)");
+  }
+}
+
+TEST(KernelsIsa, NamesRoundTripAndBadNamesAreNamedErrors) {
+  for (Isa isa : kernels::kAllIsas) EXPECT_EQ(kernels::parse_isa(kernels::isa_name(isa)), isa);
+  try {
+    kernels::parse_isa("avx9000");
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("avx9000"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("avx512bf16"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(kernels::isa_supported(Isa::kPortable));
+  for (Isa isa : kernels::kAllIsas) {
+    if (kernels::isa_supported(isa)) continue;
+    EXPECT_THROW(kernels::set_isa(isa), InputError) << kernels::isa_name(isa);
+  }
+}
+
+std::string file_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// The same model and tokens through the CLI under LOOPVLA_ISA=each path: the FMA paths write the
+// same file byte for byte, for an f32 model and an int8 one (whose other ops are f32, so the
+// portable path differs there; its int8 GEMM itself is path-independent: kernels_int8_test.cpp);
+// an unknown value is a named error with exit code 2 and no output file.
+TEST(KernelsIsa, LoopvlaIsaEnvironmentVariableSelectsThePath) {
+  const test::ScratchDir dir;
+  const std::string model = test::data_path("hf-tiny/qwen3"), int8 = dir.file("int8.safetensors"), loop = dir.file("loop.safetensors");
+  for (const std::string& command : {"convert " + model + " -o " + loop + " --no-heads --anchor-layers 1 --loop-layers 1 --iterations 2",
+                                     "optimize " + loop + " -o " + int8 + " --quantize int8"}) {
+    const auto r = test::run_cli(command);
+    ASSERT_EQ(r.exit_code, 0) << command << "\n" << r.output;
+  }
+  for (const std::string& input : {model, int8}) {
+    std::string fma_bytes;
+    for (Isa isa : supported_paths()) {
+      const std::string out = dir.file(std::string("out.") + kernels::isa_name(isa) + ".safetensors");
+      const auto r = test::run_command(std::string("LOOPVLA_ISA=") + kernels::isa_name(isa) + " " + LOOPVLA_CLI + " run " + input +
+                                       " --tokens 1,2,3,4,5 -o " + out);
+      ASSERT_EQ(r.exit_code, 0) << r.output;
+      const std::string bytes = file_bytes(out);
+      ASSERT_FALSE(bytes.empty());
+      if (!has_fma(isa)) continue;
+      if (fma_bytes.empty()) fma_bytes = bytes;
+      EXPECT_EQ(bytes, fma_bytes) << input << " on " << kernels::isa_name(isa);
+    }
+  }
+  const std::string never = dir.file("never.safetensors");
+  const auto r = test::run_command(std::string("LOOPVLA_ISA=sse9 ") + LOOPVLA_CLI + " run " + model + " --tokens 1,2,3 -o " + never);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("LOOPVLA_ISA"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("sse9"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::ifstream(never).good());
+}
+
+}  // namespace
+}  // namespace loopvla
