@@ -105,6 +105,7 @@ void bench_shape(const Shape& s, const kernels::ExecContext& context, int repeat
 }  // namespace
 
 int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // each shape's line as it is measured
   int repeats = 7, threads = 2;
   bool quick = false;
   std::vector<kernels::Isa> paths;

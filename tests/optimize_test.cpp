@@ -127,7 +127,9 @@ TEST(Optimize, QuantizedModelsStayWithinTheirMeasuredBudgets) {
       EXPECT_EQ(ref.at("selected_iteration").i64, q8.at("selected_iteration").i64) << seed;
     }
   }
-  EXPECT_GE(worst8, 0.9998);  // measured 0.99988
+  // issue 13's int8 budget; measured 0.99889 with int8 x int8 compute (0.99988 when only the
+  // weights were quantized and the GEMM ran on them dequantized).
+  EXPECT_GE(worst8, 0.995);
   EXPECT_GE(worst4, 0.96);    // measured 0.972
   EXPECT_LT(worst4, worst8);
 }
