@@ -351,9 +351,10 @@ TEST(CalibratedInt4, LowersTheFinalHiddenStateErrorOfTheSmallLoopModel) {
   EXPECT_LE(sum_calibrated, 0.8 * sum_rtn);
 }
 
-// Issue 6's int8 budget (action cosine >= 0.9999 against float on seeded random inputs; same
-// selected iteration where the float model's two largest p differ by > 1e-3), met by calibrated
-// int8 (round-to-nearest reaches 0.99988: see QuantizedModelsStayWithinTheirMeasuredBudgets).
+// Calibrated int8 against float on seeded random inputs: same selected iteration where the float
+// model's two largest p differ by > 1e-3, action cosine >= 0.999. (Issue 6 set 0.9999 when int8
+// was weight-only; with issue 13's int8 x int8 compute, activations quantized per row, calibrated
+// int8 measures 0.99926 and round-to-nearest 0.99889: see QuantizedModelsStayWithinTheirMeasuredBudgets.)
 TEST(CalibratedInt8, MeetsTheActionCosineBudget) {
   test::ScratchDir dir;
   OptimizeOptions o;
@@ -375,7 +376,7 @@ TEST(CalibratedInt8, MeetsTheActionCosineBudget) {
     }
   }
   std::printf("calibrated int8: worst action cosine %.6f\n", worst);
-  EXPECT_GE(worst, 0.9999);
+  EXPECT_GE(worst, 0.999);
 }
 
 TEST(CalibratedInt4, LowersHeldOutOutputErrorOnStructuredActivations) {
