@@ -16,8 +16,12 @@ set -euo pipefail
 loopvla="$1"; cxx="$2"; work="$3"; data="$4"
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 rm -rf "$work" && mkdir -p "$work" && cd "$work"
-# The projects compile the same runtime sources: let ccache (when there is one) share them.
-if [ -z "${CMAKE_CXX_COMPILER_LAUNCHER:-}" ] && command -v ccache > /dev/null; then export CMAKE_CXX_COMPILER_LAUNCHER=ccache; fi
+# The six projects compile the same runtime sources (each its own copy): let ccache (setup.sh
+# installs it) compile them once. Paths are made relative to WORK and the build directory is left
+# out of the hash, so the copies in bundled-rt/, small-rt/, ... hit one cache entry.
+if [ -z "${CMAKE_CXX_COMPILER_LAUNCHER:-}" ] && command -v ccache > /dev/null; then
+  export CMAKE_CXX_COMPILER_LAUNCHER=ccache CCACHE_BASEDIR="$work" CCACHE_NOHASHDIR=1
+fi
 
 "$loopvla" synth --preset tiny --arch qwen3-vl --dtype bf16 --seed 7 -o bundled-hf > /dev/null
 "$loopvla" convert bundled-hf -o bundled-loop.safetensors --anchor-layers 1 --loop-layers 2 --iterations 4 --action-tokens 8 \
