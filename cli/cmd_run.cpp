@@ -14,6 +14,7 @@
 #include "interpreter/model_inputs.h"
 #include "passes/pass_manager.h"
 #include "pipeline/convert.h"
+#include "pipeline/policy_prompt.h"
 #include "runtime/error.h"
 #include "runtime/io/tensor_io.h"
 
@@ -40,7 +41,8 @@ void print_halting_summary(const std::map<std::string, HostTensor>& outputs) {
 
 Command add_run(CLI::App& app) {
   struct Args {
-    std::string model, inputs, tokens, out, outputs, mark, recipe, kernels = "fast";
+    std::string model, inputs, tokens, instruction, assets, out, outputs, mark, recipe, kernels = "fast";
+    std::vector<std::string> images;
     int threads = 0;
   };
   auto args = std::make_shared<Args>();
@@ -48,6 +50,13 @@ Command add_run(CLI::App& app) {
   sub->add_option("MODEL", args->model, "HF checkpoint directory or a model file loopvla wrote")->required();
   sub->add_option("--inputs", args->inputs, "safetensors file of named inputs (input_ids, position_ids, ...)");
   sub->add_option("--tokens", args->tokens, "shortcut for input_ids: comma-separated token ids");
+  sub->add_option("--instruction", args->instruction,
+                  "shortcut for input_ids: the Qwen3-VL prompt of this text (UTF-8), one vision block per --image, then a loop "
+                  "model's placeholders");
+  sub->add_option("--image", args->images, "a camera frame (PNG/JPEG), preprocessed into pixel_values and image_grid_thw; repeatable");
+  sub->add_option("--assets", args->assets,
+                  "Hugging Face model directory with tokenizer.json and preprocessor_config.json for --instruction and --image "
+                  "(default: MODEL when it is a directory)");
   sub->add_option("-o,--output", args->out, "safetensors file for the outputs")->required();
   sub->add_option("--outputs", args->outputs, "comma-separated outputs to keep (default: all)");
   sub->add_option("--mark", args->mark, "'all': also write every layer's output, named by layer");
@@ -55,21 +64,38 @@ Command add_run(CLI::App& app) {
   sub->add_option("--recipe", args->recipe, "halting recipe for loop models: fixed:K | optimal | adaptive:THETA");
   sub->add_option("--threads", args->threads, "kernel threads (default: the online cores; results do not depend on it)")->check(CLI::NonNegativeNumber);
   return [args] {
-    if (args->inputs.empty() == args->tokens.empty()) throw InputError("give exactly one of --inputs and --tokens");
+    if (!args->inputs.empty() + !args->tokens.empty() + !args->instruction.empty() != 1) {
+      throw InputError("give exactly one of --inputs, --tokens and --instruction");
+    }
+    const bool needs_assets = !args->instruction.empty() || !args->images.empty();
+    if (needs_assets && args->assets.empty()) {
+      if (!std::filesystem::is_directory(args->model)) {
+        throw InputError("--instruction and --image need --assets DIR (tokenizer.json, preprocessor_config.json) for a model file");
+      }
+      args->assets = args->model;
+    }
     if (!args->mark.empty() && args->mark != "all") throw InputError("--mark accepts only 'all'");
     if (args->kernels != "fast" && args->kernels != "reference") throw InputError("--kernels must be fast or reference");
     std::map<std::string, HostTensor> inputs;
     if (!args->inputs.empty()) {
       inputs = read_tensor_file(args->inputs);
-    } else {
+    } else if (!args->tokens.empty()) {
       const auto tokens = parse_int_list(args->tokens, "--tokens");
       inputs["input_ids"] = HostTensor::ints({static_cast<int64_t>(tokens.size())}, tokens);
+    }
+    if (!args->images.empty()) {
+      if (inputs.count("pixel_values") || inputs.count("visual_embeds")) throw InputError("--image: the --inputs file already holds image inputs");
+      for (auto& [name, t] : image_file_inputs(args->assets, args->images)) inputs[name] = std::move(t);
     }
     // An HF checkpoint's vision tower is built for the images given (image_grid_thw).
     LoadOptions load;
     if (inputs.count("pixel_values")) load.image_grids = image_grids_of(inputs);
     if (inputs.count("pixel_values") && load.image_grids.empty()) throw InputError("pixel_values needs image_grid_thw [images, 3]");
     const Graph graph = load_graph(args->model, load);
+    if (!args->instruction.empty()) {
+      const auto grids = inputs.find("image_grid_thw");
+      inputs["input_ids"] = instruction_input_ids(graph, args->assets, args->instruction, grids == inputs.end() ? nullptr : &grids->second);
+    }
     complete_inputs(graph, inputs);
     RunOptions options;
     options.mode = args->kernels == "fast" ? kernels::Mode::kFast : kernels::Mode::kReference;

@@ -6,10 +6,11 @@ add_library(loopvla_pipeline
   image_file.cpp
   inspect.cpp
   optimize.cpp
+  policy_prompt.cpp
   preprocess.cpp
   synth.cpp
 )
-target_link_libraries(loopvla_pipeline PUBLIC loopvla_importer loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime nlohmann_json::nlohmann_json)
+target_link_libraries(loopvla_pipeline PUBLIC loopvla_importer loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime loopvla_tokenizer nlohmann_json::nlohmann_json)
 # Image files: libpng and libjpeg-turbo directly; the client-side resize: OpenCV imgproc only
 # (imgcodecs would load GDAL and ~130 shared libraries into every loopvla command).
 find_package(PNG REQUIRED)

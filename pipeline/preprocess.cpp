@@ -123,7 +123,7 @@ std::map<std::string, HostTensor> preprocess_tensors(const PreprocessorConfig& c
   return tensors;
 }
 
-void run_preprocess(const PreprocessRequest& request, const std::string& output) {
+std::map<std::string, HostTensor> preprocess_request_tensors(const PreprocessRequest& request) {
   if (request.images.empty()) throw InputError("preprocess: give at least one --image");
   const PreprocessorConfig config = read_preprocessor_config(request.model_dir);
   std::vector<RgbImage> images;
@@ -136,7 +136,11 @@ void run_preprocess(const PreprocessRequest& request, const std::string& output)
     }
     images.push_back(std::move(image));
   }
-  write_tensor_file(output, preprocess_tensors(config, images));
+  return preprocess_tensors(config, images);
+}
+
+void run_preprocess(const PreprocessRequest& request, const std::string& output) {
+  write_tensor_file(output, preprocess_request_tensors(request));
 }
 
 }  // namespace loopvla

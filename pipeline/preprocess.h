@@ -35,6 +35,9 @@ struct PreprocessRequest {
 // {"pixel_values": F32 [rows, C*T*P*P], "image_grid_thw": I64 [images, 3]}.
 std::map<std::string, HostTensor> preprocess_tensors(const PreprocessorConfig& config, const std::vector<RgbImage>& images);
 
+// The request's images read, client-resized when asked, and preprocessed (preprocess_tensors).
+std::map<std::string, HostTensor> preprocess_request_tensors(const PreprocessRequest& request);
+
 // Reads everything first, then writes `output` atomically: an error leaves no file.
 void run_preprocess(const PreprocessRequest& request, const std::string& output);
 

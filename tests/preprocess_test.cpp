@@ -15,6 +15,11 @@
 
 #include "pipeline/client_resize.h"
 #include "pipeline/image_file.h"
+#include "pipeline/policy_prompt.h"
+#include "pipeline/convert.h"
+#include "pipeline/synth.h"
+#include "importer/model_loader.h"
+#include "runtime/tokenizer/qwen3_vl_prompt.h"
 #include "pipeline/preprocess.h"
 #include "runtime/error.h"
 #include "runtime/io/tensor_io.h"
@@ -394,6 +399,69 @@ TEST_F(CliFixture, BadInputExitsTwoAndLeavesNoFile) {
   EXPECT_EQ(result.exit_code, 2);
   EXPECT_NE(result.output.find("patch_size must be positive"), std::string::npos) << result.output;
   EXPECT_FALSE(std::filesystem::exists(out));
+}
+
+// --- run --image and --instruction -------------------------------------------------------------------
+
+// The tiny Qwen3-VL synth's tower (patch 4, merge 2, temporal 2) with a processor that leaves a
+// 16x16 frame as it is: grid 1x4x4, 4 merged image tokens.
+constexpr const char* kTinyProcessor =
+    R"({"patch_size": 4, "merge_size": 2, "temporal_patch_size": 2, "min_pixels": 256, "max_pixels": 65536,
+        "image_mean": [0.5, 0.5, 0.5], "image_std": [0.5, 0.5, 0.5]})";
+
+TEST(RunImages, ImageFlagEqualsThePreprocessedInputs) {
+  ScratchDir dir;
+  const std::string hf = dir.file("hf");
+  ASSERT_EQ(test::run_cli("synth --preset tiny --arch qwen3-vl --dtype f32 --seed 3 -o " + hf).exit_code, 0);
+  write_file(hf + "/preprocessor_config.json", kTinyProcessor);
+  write_file(dir.file("a.png"), encode_png(camera_like(16, 16, 5)));
+  const std::string tokens = "1,2,252,253,253,253,253,5,6";
+  const auto shortcut = test::run_cli("run " + hf + " --image " + dir.file("a.png") + " --tokens " + tokens + " -o " + dir.file("a.safetensors"));
+  ASSERT_EQ(shortcut.exit_code, 0) << shortcut.output;
+
+  auto inputs = image_file_inputs(hf, {dir.file("a.png")});
+  inputs["input_ids"] = HostTensor::ints({9}, {1, 2, 252, 253, 253, 253, 253, 5, 6});
+  write_tensor_file(dir.file("in.safetensors"), inputs);
+  ASSERT_EQ(test::run_cli("run " + hf + " --inputs " + dir.file("in.safetensors") + " -o " + dir.file("b.safetensors")).exit_code, 0);
+  const auto a = read_tensor_file(dir.file("a.safetensors")), b = read_tensor_file(dir.file("b.safetensors"));
+  EXPECT_EQ(a.at("logits").f32, b.at("logits").f32);
+  EXPECT_EQ(a.at("image_embeds").f32, b.at("image_embeds").f32);
+
+  const auto no_assets = test::run_cli("run " + dir.file("b.safetensors") + " --image " + dir.file("a.png") + " --tokens 1 -o " + dir.file("c.safetensors"));
+  EXPECT_EQ(no_assets.exit_code, 2);
+  EXPECT_NE(no_assets.output.find("--assets"), std::string::npos) << no_assets.output;
+  EXPECT_FALSE(std::filesystem::exists(dir.file("c.safetensors")));
+}
+
+TEST(RunImages, InstructionIdsAreThePromptThenTheLoopPlaceholders) {
+  ScratchDir dir;
+  const std::string hf = dir.file("hf"), assets = dir.file("assets");
+  write_synthetic_checkpoint(synth_preset_config("tiny", "qwen3"), {DType::kF32, 1}, hf);
+  ConvertOptions convert;
+  convert.spec.anchor_layers = 1;
+  convert.spec.loop_layers = 1;
+  convert.spec.iterations = 2;
+  convert_checkpoint(hf, dir.file("loop.safetensors"), convert);
+  std::filesystem::create_directories(assets);
+  std::filesystem::copy_file(test::data_path("tokenizer-qwen3/tokenizer.json"), assets + "/tokenizer.json");
+  write_file(assets + "/preprocessor_config.json", kTinyProcessor);
+
+  const Graph graph = load_graph(dir.file("loop.safetensors"));
+  const HostTensor grid = HostTensor::ints({2, 3}, {1, 4, 4, 1, 8, 4});
+  const std::string text = "put the red block in the bowl";
+  const HostTensor ids = instruction_input_ids(graph, assets, text, &grid);
+
+  const auto words = tokenizer::Tokenizer::load(assets);
+  const std::vector<int64_t> pads{4, 8};
+  const std::vector<int32_t> prompt = words.encode(tokenizer::render_qwen3_vl_prompt(text, pads));
+  const int64_t vocab = synth_preset_config("tiny", "qwen3").decoder.vocab_size;
+  std::vector<int64_t> expected(prompt.begin(), prompt.end());
+  expected.insert(expected.end(), 8, vocab - 2);  // the default action placeholder, 8 times
+  expected.insert(expected.end(), 3, vocab - 1);  // the default sufficiency placeholder, 3 times
+  EXPECT_EQ(ids.i64, expected);
+
+  const HostTensor odd = HostTensor::ints({1, 3}, {1, 3, 4});
+  EXPECT_NE(error_of([&] { instruction_input_ids(graph, assets, text, &odd); }).find("multiples of the merge size"), std::string::npos);
 }
 
 }  // namespace
