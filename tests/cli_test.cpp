@@ -123,7 +123,7 @@ TEST(CliRun, BadInputsExitTwoWithoutOutput) {
            {"--tokens 1 --outputs nope", "no output 'nope'"},
            {"--tokens 1 --kernels gpu", "--kernels must be fast or reference"},
            {"--tokens 1 --mark some", "--mark accepts only 'all'"},
-           {"", "exactly one of --inputs and --tokens"},
+           {"", "exactly one of --inputs, --tokens and --instruction"},
            {"--inputs /nonexistent.safetensors", "/nonexistent.safetensors: cannot open"},
        }) {
     const auto r = test::run_cli("run " + model + " " + c.args + " -o " + out);
