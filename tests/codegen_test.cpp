@@ -98,7 +98,7 @@ void expect_same_tensors(const std::string& a, const std::string& b) {
     EXPECT_EQ(u.shape, t.shape) << name;
     EXPECT_EQ(u.i64, t.i64) << name;
     ASSERT_EQ(u.f32.size(), t.f32.size()) << name;
-    EXPECT_EQ(std::memcmp(u.f32.data(), t.f32.data(), t.f32.size() * sizeof(float)), 0) << name << ": " << a << " vs " << b;
+    EXPECT_TRUE(t.f32.empty() || std::memcmp(u.f32.data(), t.f32.data(), t.f32.size() * sizeof(float)) == 0) << name << ": " << a << " vs " << b;
   }
 }
 

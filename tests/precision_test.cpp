@@ -77,7 +77,7 @@ TEST(Precision, InterpreterOutputsDoNotDependOnTheThreadCount) {
       for (const auto& [name, t] : one) {
         const HostTensor& u = many.at(name);
         ASSERT_EQ(t.shape, u.shape) << path << " " << name;
-        EXPECT_EQ(std::memcmp(t.f32.data(), u.f32.data(), t.f32.size() * sizeof(float)), 0) << path << " " << name << " threads " << threads;
+        EXPECT_TRUE(t.f32.empty() || std::memcmp(t.f32.data(), u.f32.data(), t.f32.size() * sizeof(float)) == 0) << path << " " << name << " threads " << threads;
         EXPECT_EQ(t.i64, u.i64) << path << " " << name << " threads " << threads;
       }
     }
