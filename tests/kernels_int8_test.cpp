@@ -10,6 +10,8 @@
 //     panel scratch, which computes rows in blocks) and of the ISA path.
 #include <gtest/gtest.h>
 
+#include "tests/test_util.h"
+
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -22,6 +24,8 @@
 namespace loopvla {
 namespace {
 
+using test::same_bits;
+
 using kernels::Mode;
 
 std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f, float offset = 0.0f) {
@@ -29,10 +33,6 @@ std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f, fl
   std::vector<float> v(n);
   for (float& x : v) x = offset + scale * rng.uniform_pm1();
   return v;
-}
-
-bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
 }
 
 // The scheme as kernels.h states it, written out again: range with 0, s = range / 255, codes

@@ -22,19 +22,11 @@
 namespace loopvla {
 namespace {
 
+using test::random_values;
+using test::same_bits;
+
 using kernels::Isa;
 using kernels::Mode;
-
-std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f) {
-  SplitMix64 rng(seed);
-  std::vector<float> v(n);
-  for (float& x : v) x = scale * rng.uniform_pm1();
-  return v;
-}
-
-bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
-}
 
 double max_relative_to_scale(const std::vector<float>& a, const std::vector<float>& b) {
   double scale = 1e-30, worst = 0;

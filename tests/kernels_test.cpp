@@ -3,6 +3,8 @@
 // 2e-6 relative to the largest magnitude of the row.
 #include <gtest/gtest.h>
 
+#include "tests/test_util.h"
+
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -14,12 +16,7 @@
 namespace loopvla {
 namespace {
 
-std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f) {
-  SplitMix64 rng(seed);
-  std::vector<float> v(n);
-  for (float& x : v) x = scale * rng.uniform_pm1();
-  return v;
-}
+using test::random_values;
 
 // Weights in both layouts linear reads.
 struct Weights {

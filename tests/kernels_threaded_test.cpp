@@ -4,6 +4,8 @@
 // reference.
 #include <gtest/gtest.h>
 
+#include "tests/test_util.h"
+
 #include <cmath>
 #include <cstring>
 #include <functional>
@@ -18,18 +20,10 @@
 namespace loopvla {
 namespace {
 
+using test::random_values;
+using test::same_bits;
+
 using kernels::Mode;
-
-std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f) {
-  SplitMix64 rng(seed);
-  std::vector<float> v(n);
-  for (float& x : v) x = scale * rng.uniform_pm1();
-  return v;
-}
-
-bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
-  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
-}
 
 // Pools of 1, 2 and 3 threads, each with a scratch buffer of `floats`.
 struct Contexts {

@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -72,6 +73,17 @@ std::map<std::string, HostTensor> small_loop_inputs(const Graph& g, uint64_t see
   std::map<std::string, HostTensor> in = {{"input_ids", HostTensor::ints({static_cast<int64_t>(ids.size())}, ids)}};
   complete_inputs(g, in);
   return in;
+}
+
+std::vector<float> random_values(size_t n, uint64_t seed, float scale) {
+  SplitMix64 rng(seed);
+  std::vector<float> v(n);
+  for (float& x : v) x = scale * rng.uniform_pm1();
+  return v;
+}
+
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
 }
 
 double max_relative_error(const HostTensor& a, const HostTensor& b) {

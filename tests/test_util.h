@@ -46,6 +46,10 @@ std::map<std::string, HostTensor> small_loop_inputs(const Graph& g, uint64_t see
 
 // max |a - b| over max |a| (f32 tensors of equal size): one number for "within 1e-6 of a".
 double max_relative_error(const HostTensor& a, const HostTensor& b);
+// n values uniform in [-scale, scale] from a SplitMix64 seeded with `seed`.
+std::vector<float> random_values(size_t n, uint64_t seed, float scale = 1.0f);
+// Equal sizes and equal bits (NaN payloads and signed zeros included).
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b);
 // Cosine similarity of two f32 tensors of equal size, in double.
 double cosine(const HostTensor& a, const HostTensor& b);
 
