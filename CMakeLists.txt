@@ -40,6 +40,7 @@ find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(yaml-cpp REQUIRED)
 find_package(Ceres 2 REQUIRED)
 
 # Folders depend one way: cli -> pipeline -> {codegen, passes, importer, verify} -> interpreter

@@ -3,6 +3,7 @@
 #include <memory>
 
 #include "cli/commands.h"
+#include "pipeline/client_resize.h"
 #include "pipeline/inspect.h"
 #include "runtime/error.h"
 
@@ -24,13 +25,9 @@ Command add_inspect(CLI::App& app) {
   sub->add_option("--seq-len", args->seq_len, "Loop models: control-step length for the FLOP counts")->capture_default_str();
   sub->add_option("--image-size", args->image_size, "Vision towers: the image WxH their FLOPs are counted for")->capture_default_str();
   return [args] {
-    long long width = 0, height = 0;
-    int consumed = 0;
-    if (std::sscanf(args->image_size.c_str(), "%lldx%lld%n", &width, &height, &consumed) != 2 || consumed != static_cast<int>(args->image_size.size()) ||
-        width < 1 || height < 1) {
-      throw InputError("--image-size '" + args->image_size + "' is not WxH (e.g. 256x256)");
-    }
-    const auto report = inspect_path(args->path, InspectOptions{args->check_values, args->seq_len, static_cast<int64_t>(width), static_cast<int64_t>(height)});
+    int64_t width = 0, height = 0;
+    parse_resize_spec(args->image_size, width, height, "--image-size");
+    const auto report = inspect_path(args->path, InspectOptions{args->check_values, args->seq_len, width, height});
     std::cout << (args->json ? report.dump(2) + "\n" : render_inspect_text(report));
     return 0;
   };

@@ -56,26 +56,20 @@ Command add_run(CLI::App& app) {
   sub->add_option("--image", args->images, "a camera frame (PNG/JPEG), preprocessed into pixel_values and image_grid_thw; repeatable");
   sub->add_option("--assets", args->assets,
                   "Hugging Face model directory with tokenizer.json and preprocessor_config.json for --instruction and --image "
-                  "(default: MODEL when it is a directory)");
+                  "(default: MODEL's own: a directory's files, or those a converted model carries)");
   sub->add_option("-o,--output", args->out, "safetensors file for the outputs")->required();
   sub->add_option("--outputs", args->outputs, "comma-separated outputs to keep (default: all)");
   sub->add_option("--mark", args->mark, "'all': also write every layer's output, named by layer");
   sub->add_option("--kernels", args->kernels, "fast | reference (the scalar oracle)")->capture_default_str();
-  sub->add_option("--recipe", args->recipe, "halting recipe for loop models: fixed:K | optimal | adaptive:THETA");
+  sub->add_option("--recipe", args->recipe, "halting recipe for loop models: fixed:K | optimal | adaptive:THETA | remaining:TAU");
   sub->add_option("--threads", args->threads, "kernel threads (default: the online cores; results do not depend on it)")->check(CLI::NonNegativeNumber);
   return [args] {
     if (!args->inputs.empty() + !args->tokens.empty() + !args->instruction.empty() != 1) {
       throw InputError("give exactly one of --inputs, --tokens and --instruction");
     }
-    const bool needs_assets = !args->instruction.empty() || !args->images.empty();
-    if (needs_assets && args->assets.empty()) {
-      if (!std::filesystem::is_directory(args->model)) {
-        throw InputError("--instruction and --image need --assets DIR (tokenizer.json, preprocessor_config.json) for a model file");
-      }
-      args->assets = args->model;
-    }
     if (!args->mark.empty() && args->mark != "all") throw InputError("--mark accepts only 'all'");
     if (args->kernels != "fast" && args->kernels != "reference") throw InputError("--kernels must be fast or reference");
+    const PolicyAssets assets = policy_assets(args->model, args->assets);
     std::map<std::string, HostTensor> inputs;
     if (!args->inputs.empty()) {
       inputs = read_tensor_file(args->inputs);
@@ -85,7 +79,7 @@ Command add_run(CLI::App& app) {
     }
     if (!args->images.empty()) {
       if (inputs.count("pixel_values") || inputs.count("visual_embeds")) throw InputError("--image: the --inputs file already holds image inputs");
-      for (auto& [name, t] : image_file_inputs(args->assets, args->images)) inputs[name] = std::move(t);
+      for (auto& [name, t] : image_file_inputs(assets, args->images)) inputs[name] = std::move(t);
     }
     // An HF checkpoint's vision tower is built for the images given (image_grid_thw).
     LoadOptions load;
@@ -94,7 +88,7 @@ Command add_run(CLI::App& app) {
     const Graph graph = load_graph(args->model, load);
     if (!args->instruction.empty()) {
       const auto grids = inputs.find("image_grid_thw");
-      inputs["input_ids"] = instruction_input_ids(graph, args->assets, args->instruction, grids == inputs.end() ? nullptr : &grids->second);
+      inputs["input_ids"] = instruction_input_ids(graph, assets, args->instruction, grids == inputs.end() ? nullptr : &grids->second);
     }
     complete_inputs(graph, inputs);
     RunOptions options;
@@ -102,6 +96,8 @@ Command add_run(CLI::App& app) {
     options.mark_all = args->mark == "all";
     options.recipe = args->recipe;
     auto outputs = Interpreter(graph, args->threads).run(inputs, options);
+    add_starvla_outputs(assets, outputs);
+    if (!args->instruction.empty()) outputs["input_ids"] = inputs.at("input_ids");  // the prompt as tokenized
     if (!args->outputs.empty()) {
       std::map<std::string, HostTensor> kept;
       for (const auto& name : split_list(args->outputs)) {

@@ -14,6 +14,8 @@ struct ConversionFlags {
   ConvertOptions options;
   std::string heads, action_ids, sufficiency_ids, image_grids;
   bool no_heads = false;
+  std::string heads_final_norm;  // on | off; empty: the profile's
+  CLI::App* app = nullptr;       // to tell the flags given from the profile's defaults
 };
 
 void add_conversion_flags(CLI::App* sub, ConversionFlags& flags);

@@ -10,6 +10,7 @@
 #include "codegen/dimension_names.h"
 #include "codegen/source_text.h"
 #include "graph/rewrite.h"
+#include "graph/type_rules.h"
 #include "interpreter/kernel_params.h"
 #include "passes/memory_plan.h"
 #include "runtime/error.h"
@@ -328,10 +329,11 @@ class ModelEmitter {
     const std::string ids = constant_array(n.name + ".ids", attr_ints(n, "token_ids"));
     const std::string wanted = dims_.name(attr_int(n, "count"), DimRole::kRows, ModelPart::kDecoder);
     const std::string y = declare(id, c);
-    c.line("if (const int64_t found = k::token_positions(" + x(n.operands[0]) + ", S, " + ids + ", std::size(" + ids + "), " + y + ", " + wanted +
-           "); found != " + wanted + ") {");
-    c.line("  return h.fail(\"input_ids hold %lld tokens with id " + int_list(attr_ints(n, "token_ids")) + " (" + n.name + ") but the model needs exactly " +
-           std::to_string(attr_int(n, "count")) + "\", static_cast<long long>(found));");
+    const bool last = takes_last_occurrences(n);
+    c.line(std::string("if (const int64_t found = k::") + (last ? "last_token_positions(" : "token_positions(") + x(n.operands[0]) + ", S, " + ids + ", std::size(" +
+           ids + "), " + y + ", " + wanted + "); found " + (last ? "< " : "!= ") + wanted + ") {");
+    c.line("  return h.fail(\"input_ids hold %lld tokens with id " + int_list(attr_ints(n, "token_ids")) + " (" + n.name + ") but the model needs " +
+           (last ? "at least " : "exactly ") + std::to_string(attr_int(n, "count")) + "\", static_cast<long long>(found));");
     c.line("}");
   }
 
@@ -476,6 +478,7 @@ class ModelEmitter {
     in_loop_ = false;
     c.indent--;
     c.line("}");
+    if (has_halting()) c.line("h.halting.finish();");
     for (size_t i = 0; i < carried; ++i) {
       const auto r = results.find(static_cast<int64_t>(i));
       if (r != results.end()) c.line("std::memcpy(" + r->second + ", " + x(body.args[i]) + ", " + bytes(body.args[i]) + ");");
@@ -570,6 +573,7 @@ class ModelEmitter {
   std::string context_scratch_function() const;
   std::string summary() const;
   std::string recipe_literal() const;
+  std::string selection_literal() const;
 
   const Graph& g_;
   const WeightsLayout& layout_;
@@ -622,8 +626,14 @@ std::string ModelEmitter::summary() const {
   return out.str();
 }
 
+std::string ModelEmitter::selection_literal() const {
+  const HaltingSelection s = has_halting() ? loop_selection(g_.node(loop_)) : HaltingSelection{};
+  return std::string("{HaltingSelection::Rule::") + (s.rule == HaltingSelection::Rule::kLast ? "kLast" : "kArgmax") + ", " +
+         (s.absorb_remaining ? "true" : "false") + "}";
+}
+
 std::string ModelEmitter::recipe_literal() const {
-  const char* kinds[] = {"POLICY_RECIPE_FIXED", "POLICY_RECIPE_OPTIMAL", "POLICY_RECIPE_ADAPTIVE"};
+  const char* kinds[] = {"POLICY_RECIPE_FIXED", "POLICY_RECIPE_OPTIMAL", "POLICY_RECIPE_ADAPTIVE", "POLICY_RECIPE_REMAINING"};
   return std::string("{") + kinds[static_cast<int>(default_recipe_.kind)] + ", " + std::to_string(default_recipe_.fixed_iteration) + ", " +
          double_literal(default_recipe_.theta) + "}";
 }
@@ -796,7 +806,8 @@ std::string ModelEmitter::model_info() const {
   m << "const ModelInfo kModel = {\n"
     << "    .max_seq_len = kMaxSeq,\n"
     << "    .iterations = kIterations,\n"
-    << "    .default_recipe = " << recipe_literal() << ",\n";
+    << "    .default_recipe = " << recipe_literal() << ",\n"
+    << "    .selection = " << selection_literal() << ",\n";
   char hash[32];
   std::snprintf(hash, sizeof hash, "0x%016llxull", static_cast<unsigned long long>(layout_.hash));
   m << "    .layout_hash = " << hash << ",  // of the packed weights' table bind_weights reads\n"

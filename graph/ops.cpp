@@ -25,7 +25,9 @@ constexpr AttrSpec kRope[] = {{"theta", kFloat, kReq},           {"rope_type", k
                               {"mrope_section", kInts, kOpt},    {"mrope_interleaved", kInt, kOpt}};
 // action_bidirectional: required with the structured mask (checked by the typing rule).
 constexpr AttrSpec kAttention[] = {{"scale", kFloat, kReq}, {"mask", kString, kReq}, {"action_bidirectional", kInt, kOpt}};
-constexpr AttrSpec kTokenPositions[] = {{"token_ids", kInts, kReq}, {"count", kInt, kReq}};
+// occurrences: "exactly" (default: the ids occur exactly `count` times) or "last" (at least that
+// often; the last `count` are taken).
+constexpr AttrSpec kTokenPositions[] = {{"token_ids", kInts, kReq}, {"count", kInt, kReq}, {"occurrences", kString, kOpt}};
 constexpr AttrSpec kTokenTypes[] = {{"action_ids", kInts, kReq}, {"sufficiency_ids", kInts, kReq}};
 constexpr AttrSpec kDequantize[] = {{"format", kString, kReq}, {"group", kInt, kOpt}};
 constexpr AttrSpec kLoopIndexEncoding[] = {{"dim", kInt, kReq}, {"base", kFloat, kReq}};
@@ -35,7 +37,12 @@ constexpr AttrSpec kSelectRow[] = {{"index_base", kInt, kOpt}};
 constexpr AttrSpec kLoop[] = {{"bound", kInt, kReq},          {"carried", kInt, kReq},
                               {"recipe", kString, kOpt},      {"halting_index", kInt, kOpt},
                               {"action_index", kInt, kOpt},   {"sufficiency_head", kString, kOpt},
-                              {"heads_use_final_norm", kInt, kOpt}};
+                              {"heads_use_final_norm", kInt, kOpt},
+                              // the profile's knobs (passes/loop_spec.h); selection and absorption
+                              // are read by the halting rule, the rest is a record of the heads
+                              {"profile", kString, kOpt},     {"selection", kString, kOpt},
+                              {"absorb_remaining", kInt, kOpt}, {"action_tap_layer", kInt, kOpt},
+                              {"sufficiency_sigmoids", kInt, kOpt}};
 constexpr AttrSpec kVisionPosEmbed[] = {{"grids", kInts, kReq}, {"merge", kInt, kReq}};
 constexpr AttrSpec kVisionRope[] = {{"grids", kInts, kReq}, {"merge", kInt, kReq}, {"theta", kFloat, kReq}};
 constexpr AttrSpec kSegmentAttention[] = {{"scale", kFloat, kReq}, {"segments", kInts, kReq}};

@@ -163,6 +163,11 @@ Type infer_reshape(const Graph& g, const Node& node) {
 // The halting score the recipe reads must be a per-iteration scalar yielded after the carried values.
 void check_halting_attributes(const Graph& g, const Node& loop) {
   attr_string(loop, "recipe");
+  try {
+    loop_selection(loop);
+  } catch (const InputError& e) {
+    fail(loop, e.what());
+  }
   const int64_t index = attr_int(loop, "halting_index");
   if (!loop.region || loop.region->nodes.empty()) return;  // the verifier reports the missing body
   const Node& yield = g.node(loop.region->nodes.back());
@@ -369,7 +374,7 @@ Type infer_type(const Graph& g, const Node& node) {
     case OpKind::kReshape: return infer_reshape(g, node);
     case OpKind::kRope: return infer_rope(g, node);
     case OpKind::kAttention: return infer_attention(g, node);
-    case OpKind::kTokenPositions:
+    case OpKind::kTokenPositions: takes_last_occurrences(node); return infer_token_op(g, node);
     case OpKind::kTokenTypes: return infer_token_op(g, node);
     case OpKind::kGatherRows:
     case OpKind::kScatterRows: return infer_rows_op(g, node);
@@ -430,6 +435,20 @@ Type infer_type(const Graph& g, const Node& node) {
     case OpKind::kCount: break;
   }
   fail(node, "unknown op");
+}
+
+bool takes_last_occurrences(const Node& n) {
+  if (!n.attrs.count("occurrences")) return false;
+  const std::string& mode = attr_string(n, "occurrences");
+  if (mode != "exactly" && mode != "last") fail(n, "occurrences must be exactly or last, not '" + mode + "'");
+  return mode == "last";
+}
+
+HaltingSelection loop_selection(const Node& loop) {
+  HaltingSelection selection;
+  if (loop.attrs.count("selection")) selection.rule = HaltingSelection::parse_rule(attr_string(loop, "selection"));
+  if (loop.attrs.count("absorb_remaining")) selection.absorb_remaining = attr_int(loop, "absorb_remaining") != 0;
+  return selection;
 }
 
 }  // namespace loopvla

@@ -8,7 +8,10 @@ add_library(loopvla_importer
   json_file.cpp
   model_loader.cpp
   seeded_values.cpp
+  starvla_checkpoint.cpp
+  starvla_run.cpp
   tensor_store.cpp
   tensor_table.cpp
 )
 target_link_libraries(loopvla_importer PUBLIC loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime nlohmann_json::nlohmann_json)
+target_link_libraries(loopvla_importer PRIVATE yaml-cpp)

@@ -53,8 +53,11 @@ const TensorRef& DecoderCheckpoint::weight(const std::string& canonical) const {
 DecoderCheckpoint open_hf_checkpoint(const std::string& directory) {
   namespace fs = std::filesystem;
   if (!fs::is_directory(directory)) throw InputError(directory + ": not a directory");
-  DecoderCheckpoint ckpt{directory, read_hf_config((fs::path(directory) / "config.json").string()),
-                         TensorStore::open_directory(directory), {}, {}, {}, false, {}};
+  return checkpoint_from_store(directory, read_hf_config((fs::path(directory) / "config.json").string()), TensorStore::open_directory(directory));
+}
+
+DecoderCheckpoint checkpoint_from_store(const std::string& directory, ModelConfig model_config, TensorStore store) {
+  DecoderCheckpoint ckpt{directory, std::move(model_config), std::move(store), {}, {}, {}, false, {}};
   const DecoderConfig& config = ckpt.config.decoder;
   ckpt.table = decoder_tensor_table(config);
   ckpt.notes = ckpt.store.notes();

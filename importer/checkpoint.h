@@ -26,6 +26,9 @@ struct DecoderCheckpoint {
 };
 
 DecoderCheckpoint open_hf_checkpoint(const std::string& directory);
+// The same checks over a configuration and tensors (under HF names) from elsewhere, e.g. a training
+// run's checkpoint read with its base model's config; `label` stands for the source in errors.
+DecoderCheckpoint checkpoint_from_store(const std::string& label, ModelConfig config, TensorStore store);
 
 // Scans every float tensor of the store for NaN or infinity (two threads, raw bits, no copies).
 // Throws InputError naming the first bad tensor and element.

@@ -54,7 +54,10 @@ void register_seeded_head_weights(Graph& graph, const LoopSpec& spec, int64_t hi
 }
 
 std::shared_ptr<HeadWeights> load_head_weights(const LoopSpec& spec, int64_t hidden, const std::string& path) {
-  auto given = read_tensor_file(path);
+  return checked_head_weights(spec, hidden, read_tensor_file(path), path);
+}
+
+std::shared_ptr<HeadWeights> checked_head_weights(const LoopSpec& spec, int64_t hidden, std::map<std::string, HostTensor> given, const std::string& path) {
   auto w = std::make_shared<HeadWeights>();
   std::set<std::string> expected;
   for (const auto& [name, shape] : head_tensor_shapes(spec, hidden)) {

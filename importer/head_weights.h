@@ -34,6 +34,9 @@ std::string seeded_heads_origin(uint64_t seed);  // "seed=S", the metadata's hea
 // Every documented tensor must be present with its shape; missing, extra and mis-shaped tensors
 // are errors naming them.
 std::shared_ptr<HeadWeights> load_head_weights(const LoopSpec& spec, int64_t hidden, const std::string& path);
+// The same checks over tensors already in memory (a training run's heads, renamed); `origin` names
+// them in errors and in the metadata's heads_origin.
+std::shared_ptr<HeadWeights> checked_head_weights(const LoopSpec& spec, int64_t hidden, std::map<std::string, HostTensor> given, const std::string& origin);
 // Adds the tensors to the graph's weight table (the graph keeps `weights` alive).
 void register_head_weights(Graph& graph, std::shared_ptr<const HeadWeights> weights);
 

@@ -3,6 +3,7 @@
 // __metadata__ holds loopvla.format (version), loopvla.config (JSON) and loopvla.graph (IR text).
 #pragma once
 
+#include <map>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -13,6 +14,16 @@ namespace loopvla {
 
 inline constexpr const char* kModelFormatVersion = "1";
 
-void write_model_file(const std::string& path, const Graph& graph, const nlohmann::json& config);
+// Text files a model carries so that nothing of its source is needed afterwards (tokenizer.json,
+// tokenizer_config.json, preprocessor_config.json): __metadata__ keys "loopvla.asset.<file name>".
+using ModelAssets = std::map<std::string, std::string>;
+inline constexpr const char* kAssetPrefix = "loopvla.asset.";
+
+void write_model_file(const std::string& path, const Graph& graph, const nlohmann::json& config, const ModelAssets& assets = {});
+
+// The assets of a model file the toolchain wrote (none for other files or HF directories).
+ModelAssets read_model_assets(const std::string& path);
+// The asset files of an HF model directory that are present (the names above).
+ModelAssets hf_directory_assets(const std::string& dir);
 
 }  // namespace loopvla

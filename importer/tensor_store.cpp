@@ -84,6 +84,17 @@ TensorStore TensorStore::open_directory(const std::string& dir) {
   throw InputError(dir + ": neither model.safetensors nor model.safetensors.index.json is present");
 }
 
+void TensorStore::rename(const std::function<std::string(const std::string&)>& new_name) {
+  std::map<std::string, TensorRef> renamed;
+  for (const auto& [name, ref] : tensors_) {
+    const std::string to = new_name(name);
+    if (to.empty()) continue;
+    const auto [at, inserted] = renamed.emplace(to, ref);
+    if (!inserted) throw InputError("tensors '" + at->second.name() + "' and '" + name + "' both map to '" + to + "'");
+  }
+  tensors_ = std::move(renamed);
+}
+
 const TensorRef* TensorStore::find(const std::string& name) const {
   const auto it = tensors_.find(name);
   return it == tensors_.end() ? nullptr : &it->second;

@@ -2,6 +2,7 @@
 // described by model.safetensors.index.json. Owns the mapped files; tensors are views into them.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <span>
@@ -27,6 +28,10 @@ class TensorStore {
   static TensorStore open_index(const std::string& index_path);
   // model.safetensors.index.json if present, else model.safetensors.
   static TensorStore open_directory(const std::string& dir);
+
+  // Renames every tensor to `new_name(name)`; an empty name drops the tensor from the table (its
+  // file stays mapped). Two tensors given one name is an InputError naming both.
+  void rename(const std::function<std::string(const std::string&)>& new_name);
 
   const TensorRef* find(const std::string& name) const;
   const std::map<std::string, TensorRef>& tensors() const { return tensors_; }

@@ -11,6 +11,7 @@
 #include "graph/constants.h"
 #include "graph/ops.h"
 #include "graph/rewrite.h"
+#include "graph/type_rules.h"
 #include "interpreter/kernel_params.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"
@@ -471,11 +472,15 @@ class Execution {
     const int64_t count = attr_int(n, "count");
     const auto& ids = value(n.operands[0]).i64;
     std::vector<int64_t> rows(static_cast<size_t>(count));
-    const int64_t found = kernels::token_positions(ids.data(), static_cast<int64_t>(ids.size()), wanted.data(), static_cast<int64_t>(wanted.size()), rows.data(), count);
-    if (found != count) {
+    const bool last = takes_last_occurrences(n);
+    const auto seq = static_cast<int64_t>(ids.size()), wanted_count = static_cast<int64_t>(wanted.size());
+    const int64_t found = last ? kernels::last_token_positions(ids.data(), seq, wanted.data(), wanted_count, rows.data(), count)
+                               : kernels::token_positions(ids.data(), seq, wanted.data(), wanted_count, rows.data(), count);
+    if (last ? found < count : found != count) {
       std::string list;
       for (int64_t t : wanted) list += (list.empty() ? "" : ",") + std::to_string(t);
-      throw InputError("input_ids hold " + std::to_string(found) + " tokens with id " + list + " (" + n.name + ") but the model needs exactly " + std::to_string(count));
+      throw InputError("input_ids hold " + std::to_string(found) + " tokens with id " + list + " (" + n.name + ") but the model needs " +
+                       (last ? "at least " : "exactly ") + std::to_string(count));
     }
     values_[static_cast<size_t>(id)] = HostTensor::ints({count}, std::move(rows));
   }
@@ -544,7 +549,7 @@ class Execution {
     const int64_t bound = attr_int(n, "bound");
     std::optional<HaltingState> halting;
     if (n.attrs.count("recipe")) {
-      halting.emplace(HaltingRecipe::parse(options_.recipe.empty() ? attr_string(n, "recipe") : options_.recipe, bound), bound);
+      halting.emplace(HaltingRecipe::parse(options_.recipe.empty() ? attr_string(n, "recipe") : options_.recipe, bound), bound, loop_selection(n));
     }
     for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = value(n.operands[i]);
     const Node& yield = g_.node(body.nodes.back());
@@ -565,7 +570,10 @@ class Execution {
     for (size_t i = 0; i < carried; ++i) results.push_back(value(body.args[i]));
     for (auto& stack : per_iteration) results.push_back(stack_tensors(stack));
     values_[static_cast<size_t>(id)] = results.front();
-    if (halting) record_halting(id, *halting);
+    if (halting) {
+      halting->finish();
+      record_halting(id, *halting);
+    }
   }
 
   void record_halting(ValueId loop, const HaltingState& h) {

@@ -84,8 +84,12 @@ class HeadBuilder {
   }
 
  private:
+  // StarVLA's newest released code applies torch.sigmoid to a projector that already ends in
+  // nn.Sigmoid: with sufficiency_sigmoids = 2 the score is σ(σ(z)).
   ValueId score(ValueId logit, const std::string& p) {
-    return b_.op(OpKind::kSigmoid, {b_.reshape(logit, {}, p + ".logit")}, {}, p + ".score");
+    ValueId s = b_.reshape(logit, {}, p + ".logit");
+    if (spec_.sufficiency_sigmoids == 2) s = b_.op(OpKind::kSigmoid, {s}, {}, p + ".inner_sigmoid");
+    return b_.op(OpKind::kSigmoid, {s}, {}, p + ".score");
   }
 
   GraphBuilder& b_;
@@ -93,8 +97,28 @@ class HeadBuilder {
   int64_t hidden_;
 };
 
-Attributes positions_attrs(const std::vector<int64_t>& ids, int64_t count) {
-  return {{"token_ids", ids}, {"count", count}};
+Attributes positions_attrs(const std::vector<int64_t>& ids, int64_t count, bool last = false) {
+  Attributes attrs = {{"token_ids", ids}, {"count", count}};
+  if (last) attrs["occurrences"] = std::string("last");
+  return attrs;
+}
+
+// The value the action head reads in the loop body: the output of block layer `tap` (the body's
+// layers are marked layers.K in order), or the iteration's result for tap = -1.
+ValueId action_tap(const Graph& g, const Region& body, int64_t tap) {
+  const ValueId result = g.node(body.nodes.back()).operands[0];
+  if (tap < 0) return result;
+  std::vector<ValueId> layer_outputs;
+  for (ValueId id : body.nodes) {
+    const auto mark = g.node(id).attrs.find("mark");
+    if (mark == g.node(id).attrs.end()) continue;
+    const auto* label = std::get_if<std::string>(&mark->second);
+    if (label != nullptr && label->rfind("layers.", 0) == 0) layer_outputs.push_back(id);
+  }
+  if (tap >= static_cast<int64_t>(layer_outputs.size())) {
+    throw InputError("attach_heads: the loop body has " + std::to_string(layer_outputs.size()) + " marked layers; no action tap layer " + std::to_string(tap));
+  }
+  return layer_outputs[static_cast<size_t>(tap)];
 }
 
 }  // namespace
@@ -108,8 +132,11 @@ void attach_heads(Graph& g, const LoopSpec& spec) {
 
   // Placement: visual embeddings, action and sufficiency tokens replace their placeholder rows.
   b.insert_after(embed);
-  const ValueId act_pos = b.op(OpKind::kTokenPositions, {ids}, positions_attrs(spec.action_token_ids, spec.action_tokens), "place.action_positions");
-  const ValueId suf_pos = b.op(OpKind::kTokenPositions, {ids}, positions_attrs(spec.sufficiency_token_ids, spec.sufficiency_tokens), "place.sufficiency_positions");
+  // StarVLA's placeholders are ordinary vocabulary rows that a prompt may hold elsewhere too: its
+  // code takes the last occurrences (the loop tokens are the sequence's last).
+  const bool last = spec.profile == "starvla";
+  const ValueId act_pos = b.op(OpKind::kTokenPositions, {ids}, positions_attrs(spec.action_token_ids, spec.action_tokens, last), "place.action_positions");
+  const ValueId suf_pos = b.op(OpKind::kTokenPositions, {ids}, positions_attrs(spec.sufficiency_token_ids, spec.sufficiency_tokens, last), "place.sufficiency_positions");
   ValueId h = embed;
   if (spec.visual_tokens > 0) {
     const auto image = g.attrs().find("image_token_id");
@@ -145,14 +172,16 @@ void attach_heads(Graph& g, const LoopSpec& spec) {
   b.append_at_end();
   const ValueId index = g.node(loop).region->args.back();
   const ValueId h_iter = g.node(g.node(loop).region->nodes.back()).operands[0];
+  const ValueId tapped = action_tap(g, *g.node(loop).region, spec.action_tap_layer);
   b.enter_body(loop);
-  ValueId normed = h_iter;
+  ValueId normed = h_iter, tapped_normed = tapped;
   if (spec.heads_use_final_norm) {
     const double eps = attr_float(g.node(find_named(g, "final_norm")), "eps");
     normed = b.rms_norm(h_iter, b.weight("model.norm.weight"), eps, "heads.final_norm");
+    tapped_normed = tapped == h_iter ? normed : b.rms_norm(tapped, b.weight("model.norm.weight"), eps, "heads.action_final_norm");
   }
   HeadBuilder heads(b, spec, hidden);
-  const ValueId h_act = b.op(OpKind::kGatherRows, {normed, act_pos}, {}, "heads.action_tokens");
+  const ValueId h_act = b.op(OpKind::kGatherRows, {tapped_normed, act_pos}, {}, "heads.action_tokens");
   const ValueId h_suf = b.op(OpKind::kGatherRows, {normed, suf_pos}, {}, "heads.sufficiency_tokens");
   const ValueId action = heads.action_head(h_act);
   const ValueId score = spec.sufficiency_head == "cross_attention" ? heads.cross_attention_head(h_suf, h_act, index) : heads.mlp_head(h_suf);
@@ -165,6 +194,11 @@ void attach_heads(Graph& g, const LoopSpec& spec) {
   loop_node.attrs["action_index"] = int64_t{1};
   loop_node.attrs["sufficiency_head"] = spec.sufficiency_head;
   loop_node.attrs["heads_use_final_norm"] = static_cast<int64_t>(spec.heads_use_final_norm);
+  loop_node.attrs["profile"] = spec.profile;
+  loop_node.attrs["selection"] = spec.selection;
+  loop_node.attrs["absorb_remaining"] = static_cast<int64_t>(spec.absorb_remaining);
+  loop_node.attrs["action_tap_layer"] = spec.action_tap_layer;
+  loop_node.attrs["sufficiency_sigmoids"] = spec.sufficiency_sigmoids;
 
   // Policy outputs.
   const ValueId actions = b.loop_result(loop, 1, "actions");

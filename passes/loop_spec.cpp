@@ -17,7 +17,13 @@ void validate_loop_spec(const LoopSpec& s, int64_t layers, int64_t hidden, int64
   }
   if (s.iterations < 1) fail("--iterations must be at least 1");
   if (s.mask != "structured" && s.mask != "causal") fail("--mask must be structured or causal");
+  if (s.profile != "paper" && s.profile != "starvla") fail("--profile must be paper or starvla");
   if (!s.heads) return;
+  if (s.action_tap_layer < -1 || s.action_tap_layer >= s.loop_layers) {
+    fail("--action-tap-layer " + std::to_string(s.action_tap_layer) + " is outside -1.." + std::to_string(s.loop_layers - 1) + " (the loop block's layers; -1: the last)");
+  }
+  if (s.sufficiency_sigmoids != 1 && s.sufficiency_sigmoids != 2) fail("--sufficiency-sigmoids must be 1 or 2");
+  HaltingSelection::parse_rule(s.selection);
   if (s.action_tokens < 1) fail("--action-tokens must be at least 1");
   if (s.sufficiency_tokens < 1) fail("--sufficiency-tokens must be at least 1");
   if (s.action_dim < 1) fail("--action-dim must be at least 1");
@@ -44,6 +50,25 @@ void validate_loop_spec(const LoopSpec& s, int64_t layers, int64_t hidden, int64
     }
   }
   if (s.visual_tokens < 0) fail("--visual-tokens must be at least 0");
+}
+
+LoopSpec profile_spec(const std::string& profile) {
+  LoopSpec s;
+  s.profile = profile;
+  if (profile == "paper") return s;
+  if (profile != "starvla") throw InputError("--profile '" + profile + "' is not paper or starvla");
+  s.anchor_layers = 4;
+  s.mask = "causal";
+  s.heads_use_final_norm = false;
+  s.action_tap_layer = 0;
+  s.sufficiency_head = "mlp";
+  s.sufficiency_sigmoids = 2;
+  s.recipe = "remaining:0.5";
+  s.selection = "argmax";
+  s.absorb_remaining = true;
+  s.action_token_ids = {146663};
+  s.sufficiency_token_ids = {140000, 140001, 140002};
+  return s;
 }
 
 LoopSpec resolve_loop_spec(LoopSpec s, int64_t heads, int64_t vocab) {

@@ -28,6 +28,15 @@ struct LoopSpec {
   bool heads_use_final_norm = true;  // apply the decoder's final RMSNorm before both heads
   std::string recipe = "adaptive:0.68";
 
+  // The profile names whose semantics the knobs below default to (profile_spec): `paper` (the
+  // paper as DESIGN.md §5 reads it) or `starvla` (the authors' released StarVLA LoopOFT code).
+  std::string profile = "paper";
+  int64_t action_tap_layer = -1;     // loop-block layer whose output the action head reads; -1: the
+                                     // last (the iteration's h(n)); StarVLA: 0 (hidden_states[5::L])
+  int64_t sufficiency_sigmoids = 1;  // StarVLA applies sigmoid twice: s = σ(σ(z)), s in (0.5, 0.731)
+  std::string selection = "argmax";  // argmax | last (runtime/halting.h)
+  bool absorb_remaining = false;     // after the loop the last p absorbs the remaining mass (StarVLA)
+
   // Placeholder token ids in input_ids; empty means the defaults vocab-2 (action) and vocab-1
   // (sufficiency), unused rows in Qwen vocabularies.
   std::vector<int64_t> action_token_ids;
@@ -37,6 +46,15 @@ struct LoopSpec {
 
 // Throws InputError naming the bad combination. `layers` and `hidden` describe the source decoder.
 void validate_loop_spec(const LoopSpec& spec, int64_t layers, int64_t hidden, int64_t heads, int64_t vocab);
+
+// The spec a profile's semantics give (flags then override single knobs):
+//   paper    the defaults above
+//   starvla  4 anchors, causal mask, no final norm before the heads, action head on block layer 0's
+//            output, mlp sufficiency head with two sigmoids, recipe remaining:0.5, the last p
+//            absorbing the remaining mass, argmax selection; action placeholder 146663 ("🔍"),
+//            sufficiency placeholders 140000, 140001, 140002 (vocabulary rows, as LoopOFT appends)
+// Throws InputError for an unknown profile.
+LoopSpec profile_spec(const std::string& profile);
 
 // Fills in defaults that depend on the source (placeholder ids, cross-attention heads).
 LoopSpec resolve_loop_spec(LoopSpec spec, int64_t heads, int64_t vocab);

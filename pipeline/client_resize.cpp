@@ -14,7 +14,7 @@ ClientInterpolation parse_client_interpolation(const std::string& name) {
   throw InputError("--interpolation must be area or bicubic, got '" + name + "'");
 }
 
-void parse_resize_spec(const std::string& spec, int64_t& width, int64_t& height) {
+void parse_resize_spec(const std::string& spec, int64_t& width, int64_t& height, const std::string& flag) {
   const size_t x = spec.find('x');
   auto number = [&](size_t begin, size_t end, int64_t& value) {
     const char* first = spec.data() + begin;
@@ -23,7 +23,7 @@ void parse_resize_spec(const std::string& spec, int64_t& width, int64_t& height)
     return begin < end && ec == std::errc() && ptr == last && value >= 1 && value <= 16384;
   };
   if (x == std::string::npos || !number(0, x, width) || !number(x + 1, spec.size(), height)) {
-    throw InputError("--resize must be WIDTHxHEIGHT with sides in 1..16384 (e.g. 224x224), got '" + spec + "'");
+    throw InputError(flag + " must be WIDTHxHEIGHT with sides in 1..16384 (e.g. 224x224), got '" + spec + "'");
   }
 }
 

@@ -16,7 +16,7 @@ enum class ClientInterpolation { kArea, kBicubic };  // cv::INTER_AREA, cv::INTE
 ClientInterpolation parse_client_interpolation(const std::string& name);
 
 // "WxH" (e.g. 224x224) into width and height, both in [1, 16384]; InputError otherwise.
-void parse_resize_spec(const std::string& spec, int64_t& width, int64_t& height);
+void parse_resize_spec(const std::string& spec, int64_t& width, int64_t& height, const std::string& flag = "--resize");
 
 RgbImage client_resize(const RgbImage& image, int64_t width, int64_t height, ClientInterpolation interpolation);
 

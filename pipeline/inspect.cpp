@@ -140,6 +140,13 @@ ojson loop_summary(const std::string& path, const Graph& graph, const nlohmann::
     out["sufficiency_head"] = loop.at("sufficiency_head");
     out["recipe"] = loop.at("recipe");
     out["mask"] = loop.at("mask");
+    // The profile and its knobs (files written before profiles existed are the paper's).
+    out["profile"] = loop.value("profile", "paper");
+    out["heads_use_final_norm"] = loop.value("heads_use_final_norm", true);
+    out["action_tap_layer"] = loop.value("action_tap_layer", int64_t{-1});
+    out["sufficiency_sigmoids"] = loop.value("sufficiency_sigmoids", int64_t{1});
+    out["selection"] = loop.value("selection", "argmax");
+    out["absorb_remaining"] = loop.value("absorb_remaining", false);
   }
   if (config.contains("optimize")) out["optimize"] = config["optimize"];
   out["flops"] = {{"seq_len", options.seq_len},
@@ -235,6 +242,12 @@ std::string render_inspect_text(const ojson& r) {
       out << "  heads          OFT action head, " << l["sufficiency_head"].get<std::string>() << " sufficiency head ("
           << (l["heads_trained"].get<bool>() ? "trained" : "UNTRAINED: seeded initialization") << "), recipe "
           << l["recipe"].get<std::string>() << ", mask " << l["mask"].get<std::string>() << "\n";
+      const int64_t tap = l["action_tap_layer"].get<int64_t>();
+      out << "  profile        " << l["profile"].get<std::string>() << ": action head reads "
+          << (tap < 0 ? std::string("the iteration's output") : "block layer " + std::to_string(tap) + "'s output")
+          << (l["heads_use_final_norm"].get<bool>() ? " (final-normed)" : " (pre-norm)") << ", " << l["sufficiency_sigmoids"].get<int64_t>()
+          << " sigmoid(s), selection " << l["selection"].get<std::string>() << (l["absorb_remaining"].get<bool>() ? " over p with the last absorbing the remaining mass" : "")
+          << "\n";
     } else {
       out << "  heads          none (the loop alone)\n";
     }

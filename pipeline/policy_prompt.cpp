@@ -1,7 +1,14 @@
 #include "pipeline/policy_prompt.h"
 
+#include <algorithm>
+#include <filesystem>
+
 #include "graph/rewrite.h"
+#include "importer/json_file.h"
+#include "pipeline/image_file.h"
 #include "pipeline/preprocess.h"
+#include "runtime/io/safetensors.h"
+#include "runtime/io/tensor_io.h"
 #include "runtime/error.h"
 #include "runtime/tokenizer/qwen3_vl_prompt.h"
 
@@ -35,24 +42,91 @@ std::vector<int64_t> image_pad_counts(const HostTensor& grid_thw, int64_t merge)
   return pads;
 }
 
-}  // namespace
-
-std::map<std::string, HostTensor> image_file_inputs(const std::string& assets_dir, const std::vector<std::string>& image_files) {
-  PreprocessRequest request;
-  request.model_dir = assets_dir;
-  request.images = image_files;
-  return preprocess_request_tensors(request);
+nlohmann::json starvla_recipe(const std::string& model) {
+  if (std::filesystem::is_directory(model) || !std::filesystem::exists(model)) return nullptr;
+  const SafetensorsFile file(model);
+  const auto config = file.metadata().find("loopvla.config");
+  if (config == file.metadata().end()) return nullptr;
+  const nlohmann::json parsed = parse_json_text(config->second, model + ": loopvla.config");
+  return parsed.contains("starvla") ? parsed["starvla"] : nlohmann::json();
 }
 
-HostTensor instruction_input_ids(const Graph& graph, const std::string& assets_dir, const std::string& instruction,
-                                 const HostTensor* image_grid_thw) {
-  const tokenizer::Tokenizer words = tokenizer::Tokenizer::load(assets_dir);
+const std::string& asset(const PolicyAssets& assets, const char* name) {
+  const auto it = assets.files.find(name);
+  if (it == assets.files.end()) {
+    throw InputError(assets.origin + ": no " + name + " (give --assets HF_DIR, or convert the model from a directory that has it)");
+  }
+  return it->second;
+}
+
+}  // namespace
+
+PolicyAssets policy_assets(const std::string& model, const std::string& assets_dir) {
+  PolicyAssets assets;
+  if (!assets_dir.empty()) {
+    if (!std::filesystem::is_directory(assets_dir)) throw InputError("--assets " + assets_dir + ": not a directory");
+    assets.files = hf_directory_assets(assets_dir);
+    assets.origin = assets_dir;
+  } else {
+    assets.files = std::filesystem::is_directory(model) ? hf_directory_assets(model) : read_model_assets(model);
+    assets.origin = model;
+  }
+  assets.starvla = starvla_recipe(model);
+  return assets;
+}
+
+std::map<std::string, HostTensor> image_file_inputs(const PolicyAssets& assets, const std::vector<std::string>& image_files) {
+  const PreprocessorConfig config = parse_preprocessor_config(asset(assets, "preprocessor_config.json"), assets.origin + ": preprocessor_config.json");
+  std::vector<RgbImage> images;
+  for (const std::string& path : image_files) images.push_back(read_image_file(path));
+  return preprocess_tensors(config, images);
+}
+
+std::string starvla_prompt_text(const nlohmann::json& starvla, const std::string& instruction) {
+  const nlohmann::json& prompt = starvla.at("prompt");
+  std::string text = prompt.at("cot_prompt").get<std::string>();
+  const std::string key = "{instruction}";
+  const std::string wrapped = instruction + prompt.at("instruction_suffix").get<std::string>();
+  // Python's str.replace: every occurrence.
+  for (size_t at = text.find(key); at != std::string::npos; at = text.find(key, at + wrapped.size())) text.replace(at, key.size(), wrapped);
+  return text;
+}
+
+HostTensor instruction_input_ids(const Graph& graph, const PolicyAssets& assets, const std::string& instruction, const HostTensor* image_grid_thw) {
+  const tokenizer::Tokenizer words = tokenizer::Tokenizer::from_json(asset(assets, "tokenizer.json"), assets.origin + ": tokenizer.json");
   tokenizer::PolicyPrompt prompt;
-  if (image_grid_thw != nullptr) prompt.image_pads = image_pad_counts(*image_grid_thw, read_preprocessor_config(assets_dir).merge_size);
+  if (image_grid_thw != nullptr) {
+    const PreprocessorConfig pre = parse_preprocessor_config(asset(assets, "preprocessor_config.json"), assets.origin + ": preprocessor_config.json");
+    prompt.image_pads = image_pad_counts(*image_grid_thw, pre.merge_size);
+  }
   prompt.action = placeholders_of(graph, "place.action_positions");
   prompt.sufficiency = placeholders_of(graph, "place.sufficiency_positions");
-  const std::vector<int32_t> ids = tokenizer::policy_input_ids(words, instruction, prompt);
+  const std::string text = assets.starvla.is_null() ? instruction : starvla_prompt_text(assets.starvla, instruction);
+  const std::vector<int32_t> ids = tokenizer::policy_input_ids(words, text, prompt);
   return HostTensor::ints({static_cast<int64_t>(ids.size())}, std::vector<int64_t>(ids.begin(), ids.end()));
+}
+
+void add_starvla_outputs(const PolicyAssets& assets, std::map<std::string, HostTensor>& outputs) {
+  if (assets.starvla.is_null()) return;
+  const auto action = outputs.find("action");
+  if (action == outputs.end()) return;
+  const nlohmann::json& stats = assets.starvla.at("action_statistics");
+  const auto low = stats.at("min").get<std::vector<double>>(), high = stats.at("max").get<std::vector<double>>();
+  const auto mask = stats.at("mask").get<std::vector<bool>>();
+  const HostTensor& a = action->second;
+  const size_t dims = low.size();
+  if (a.shape.size() != 2 || a.shape[1] != static_cast<int64_t>(dims)) throw InputError("action has shape " + shape_string(a.shape) + "; the statistics have " + std::to_string(dims) + " dimensions");
+  HostTensor out = a;
+  for (size_t i = 0; i < out.f32.size(); ++i) {
+    const size_t d = i % dims;
+    // float32 as the client's numpy arrays (np.clip on the float32 model output, float64 statistics).
+    double v = std::clamp(static_cast<double>(a.f32[i]), -1.0, 1.0);
+    if (d == dims - 1) v = v < 0.5 ? 0.0 : 1.0;
+    if (mask[d]) v = 0.5 * (v + 1.0) * (high[d] - low[d]) + low[d];
+    out.f32[i] = static_cast<float>(v);
+  }
+  outputs["normalized_actions"] = a;
+  outputs["unnormalized_actions"] = std::move(out);
 }
 
 }  // namespace loopvla

@@ -32,11 +32,18 @@ HaltingRecipe HaltingRecipe::parse(const std::string& text, int64_t bound) {
         if (used != t.size()) throw std::invalid_argument(t);
       }
       if (!(r.theta > 0.0 && r.theta <= 1.0)) throw InputError("recipe '" + text + "': θ must be in (0, 1]");
+    } else if (text.rfind("remaining:", 0) == 0) {
+      r.kind = Kind::kRemaining;
+      size_t used = 0;
+      const std::string t = number_after(10);
+      r.theta = std::stod(t, &used);
+      if (used != t.size()) throw std::invalid_argument(t);
+      if (!(r.theta >= 0.0 && r.theta <= 1.0)) throw InputError("recipe '" + text + "': τ must be in [0, 1]");
     } else {
       throw std::invalid_argument(text);
     }
   } catch (const std::invalid_argument&) {
-    throw InputError("recipe '" + text + "' is not fixed:K, optimal or adaptive:THETA");
+    throw InputError("recipe '" + text + "' is not fixed:K, optimal, adaptive:THETA or remaining:TAU");
   } catch (const std::out_of_range&) {
     throw InputError("recipe '" + text + "': number out of range");
   }
@@ -47,16 +54,26 @@ std::string HaltingRecipe::to_string() const {
   switch (kind) {
     case Kind::kFixed: return "fixed:" + std::to_string(fixed_iteration);
     case Kind::kOptimal: return "optimal";
-    case Kind::kAdaptive: {
+    case Kind::kAdaptive:
+    case Kind::kRemaining: {
       char buf[48];
-      std::snprintf(buf, sizeof buf, "adaptive:%.17g", theta);
+      std::snprintf(buf, sizeof buf, "%s:%.17g", kind == Kind::kAdaptive ? "adaptive" : "remaining", theta);
       return buf;
     }
   }
   return "?";
 }
 
-HaltingState::HaltingState(HaltingRecipe recipe, int64_t bound) : recipe_(recipe), bound_(bound) {
+HaltingSelection::Rule HaltingSelection::parse_rule(const std::string& text) {
+  if (text == "argmax") return Rule::kArgmax;
+  if (text == "last") return Rule::kLast;
+  throw InputError("selection rule '" + text + "' is not argmax or last");
+}
+
+const char* HaltingSelection::rule_name(Rule rule) { return rule == Rule::kLast ? "last" : "argmax"; }
+
+HaltingState::HaltingState(HaltingRecipe recipe, int64_t bound, HaltingSelection selection)
+    : recipe_(recipe), bound_(bound), selection_(selection) {
   s_.reserve(static_cast<size_t>(bound));
   p_.reserve(static_cast<size_t>(bound));
   r_.reserve(static_cast<size_t>(bound) + 1);
@@ -65,13 +82,14 @@ HaltingState::HaltingState(HaltingRecipe recipe, int64_t bound) : recipe_(recipe
 
 void HaltingState::reset(HaltingRecipe recipe) {
   recipe_ = recipe;
+  finished_ = false;
   s_.clear();
   p_.clear();
   r_.assign(1, 1.0);
 }
 
 void HaltingState::push(double s) {
-  if (iterations() >= bound_) throw std::logic_error("halting: more iterations than the loop's bound");
+  if (iterations() >= bound_ || finished_) throw std::logic_error("halting: more iterations than the loop's bound, or after finish()");
   s = std::clamp(s, 0.0, 1.0);
   const double r = r_.back();
   s_.push_back(s);
@@ -92,13 +110,21 @@ bool HaltingState::should_stop() const {
       const double best = *std::max_element(p_.begin(), p_.end());
       return cumulative >= recipe_.theta || best >= r_.back();
     }
+    case HaltingRecipe::Kind::kRemaining: return n > 0 && r_.back() < recipe_.theta;
   }
   return true;
+}
+
+void HaltingState::finish() {
+  if (finished_) return;
+  finished_ = true;
+  if (selection_.absorb_remaining && !p_.empty()) p_.back() += r_.back();
 }
 
 int64_t HaltingState::selected() const {
   if (recipe_.kind == HaltingRecipe::Kind::kFixed) return std::min(recipe_.fixed_iteration, iterations());
   if (p_.empty()) return 0;
+  if (selection_.rule == HaltingSelection::Rule::kLast) return iterations();
   return static_cast<int64_t>(std::max_element(p_.begin(), p_.end()) - p_.begin()) + 1;
 }
 

@@ -281,6 +281,9 @@ void slice_cols(const float* src, int64_t rows, int64_t width, int64_t start, in
 // The positions i with ids[i] in wanted, in order; writes at most `capacity` and returns how
 // many there are.
 int64_t token_positions(const int64_t* ids, int64_t seq, const int64_t* wanted, int64_t wanted_count, int64_t* out, int64_t capacity);
+// The last `count` positions i with ids[i] in wanted, in order (StarVLA gathers the last chunk-many
+// action tokens); returns how many there are in all, and writes only when that is at least `count`.
+int64_t last_token_positions(const int64_t* ids, int64_t seq, const int64_t* wanted, int64_t wanted_count, int64_t* out, int64_t count);
 // Token roles for the structured mask (kContextToken, kActionToken, kSufficiencyToken).
 void token_types(const int64_t* ids, int64_t seq, const int64_t* action_ids, int64_t action_count, const int64_t* sufficiency_ids,
                  int64_t sufficiency_count, int64_t* out);

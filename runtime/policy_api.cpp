@@ -16,18 +16,20 @@ namespace loopvla::policy {
 
 HaltingRecipe halting_recipe(const policy_recipe& r) {
   HaltingRecipe out;
-  out.kind = r.kind == POLICY_RECIPE_FIXED ? HaltingRecipe::Kind::kFixed
-             : r.kind == POLICY_RECIPE_OPTIMAL ? HaltingRecipe::Kind::kOptimal
-                                               : HaltingRecipe::Kind::kAdaptive;
+  out.kind = r.kind == POLICY_RECIPE_FIXED       ? HaltingRecipe::Kind::kFixed
+             : r.kind == POLICY_RECIPE_OPTIMAL   ? HaltingRecipe::Kind::kOptimal
+             : r.kind == POLICY_RECIPE_REMAINING ? HaltingRecipe::Kind::kRemaining
+                                                 : HaltingRecipe::Kind::kAdaptive;
   out.fixed_iteration = r.fixed_iteration;
   out.theta = r.theta;
   return out;
 }
 
 policy_recipe c_recipe(const HaltingRecipe& r) {
-  const policy_recipe_kind kind = r.kind == HaltingRecipe::Kind::kFixed     ? POLICY_RECIPE_FIXED
-                                  : r.kind == HaltingRecipe::Kind::kOptimal ? POLICY_RECIPE_OPTIMAL
-                                                                            : POLICY_RECIPE_ADAPTIVE;
+  const policy_recipe_kind kind = r.kind == HaltingRecipe::Kind::kFixed       ? POLICY_RECIPE_FIXED
+                                  : r.kind == HaltingRecipe::Kind::kOptimal   ? POLICY_RECIPE_OPTIMAL
+                                  : r.kind == HaltingRecipe::Kind::kRemaining ? POLICY_RECIPE_REMAINING
+                                                                              : POLICY_RECIPE_ADAPTIVE;
   return {kind, r.fixed_iteration, r.theta};
 }
 
@@ -53,11 +55,14 @@ int check_inputs(policy_handle& h, const policy_inputs& in) {
 }
 
 int check_recipe(policy_handle& h, const policy_recipe& r) {
-  if (r.kind != POLICY_RECIPE_FIXED && r.kind != POLICY_RECIPE_OPTIMAL && r.kind != POLICY_RECIPE_ADAPTIVE) return h.fail("recipe: unknown kind");
+  if (r.kind != POLICY_RECIPE_FIXED && r.kind != POLICY_RECIPE_OPTIMAL && r.kind != POLICY_RECIPE_ADAPTIVE && r.kind != POLICY_RECIPE_REMAINING) {
+    return h.fail("recipe: unknown kind");
+  }
   if (r.kind == POLICY_RECIPE_FIXED && (r.fixed_iteration < 1 || r.fixed_iteration > kModel.iterations)) {
     return h.fail("recipe fixed:%lld: k must be within 1..%lld", static_cast<long long>(r.fixed_iteration), static_cast<long long>(kModel.iterations));
   }
   if (r.kind == POLICY_RECIPE_ADAPTIVE && !(r.theta > 0.0 && r.theta <= 1.0)) return h.fail("recipe adaptive: theta must be in (0, 1]");
+  if (r.kind == POLICY_RECIPE_REMAINING && !(r.theta >= 0.0 && r.theta <= 1.0)) return h.fail("recipe remaining: tau must be in [0, 1]");
   return 0;
 }
 
@@ -104,7 +109,7 @@ policy_handle::policy_handle(const char* weights_path, int threads, const loopvl
     : file(weights_path, model.layout_hash),
       pool(std::make_unique<loopvla::ThreadPool>(loopvla::policy::pool_threads(threads))),
       decoded(static_cast<size_t>(model.decoded_floats)),
-      halting(loopvla::policy::halting_recipe(model.default_recipe), loopvla::policy::halting_bound(model)) {
+      halting(loopvla::policy::halting_recipe(model.default_recipe), loopvla::policy::halting_bound(model), model.selection) {
   arena = loopvla::policy::aligned_block(arena_storage_, static_cast<size_t>(model.arena_bytes));
   // One scratch for both kinds of kernel call: they run one at a time.
   scratch_floats = model.scratch_floats;

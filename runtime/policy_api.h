@@ -20,11 +20,16 @@ typedef struct policy_handle policy_handle;
 typedef struct policy_inputs policy_inputs;
 typedef struct policy_outputs policy_outputs;
 
-typedef enum policy_recipe_kind { POLICY_RECIPE_FIXED = 0, POLICY_RECIPE_OPTIMAL = 1, POLICY_RECIPE_ADAPTIVE = 2 } policy_recipe_kind;
+typedef enum policy_recipe_kind {
+  POLICY_RECIPE_FIXED = 0,
+  POLICY_RECIPE_OPTIMAL = 1,
+  POLICY_RECIPE_ADAPTIVE = 2,
+  POLICY_RECIPE_REMAINING = 3 /* stop once the remaining mass r(n+1) < theta (StarVLA) */
+} policy_recipe_kind;
 typedef struct policy_recipe {
   policy_recipe_kind kind;
   int64_t fixed_iteration; /* fixed:k, 1..N */
-  double theta;            /* adaptive:theta, (0, 1] */
+  double theta;            /* adaptive:theta, (0, 1]; remaining:tau, [0, 1] */
 } policy_recipe;
 
 /* Maps the packed weights file, checks its header, layout and checksum, and starts the kernels'
@@ -41,7 +46,7 @@ int policy_step(policy_handle* handle, const policy_inputs* inputs, const policy
 const char* policy_last_error(const policy_handle* handle);
 void policy_close(policy_handle* handle);
 
-/* "fixed:K", "optimal", "adaptive" or "adaptive:THETA"; 0 on success. */
+/* "fixed:K", "optimal", "adaptive", "adaptive:THETA" or "remaining:TAU"; 0 on success. */
 int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size);
 policy_recipe policy_default_recipe(void);
 

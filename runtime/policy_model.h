@@ -39,6 +39,7 @@ struct ModelInfo {
   int64_t max_seq_len = 0;     // S bound the code was generated (and the arena planned) for
   int64_t iterations = 0;      // N: the loop's bound (0: no loop)
   policy_recipe default_recipe = {POLICY_RECIPE_OPTIMAL, 0, 0.68};
+  HaltingSelection selection;  // the model's selection rule (its profile)
   uint64_t layout_hash = 0;    // of the packed weights' table the code binds
   int64_t arena_bytes = 0;     // the memory plan's peak at max_seq_len
   int64_t scratch_floats = 0;  // the largest scratch a single-threaded kernel call needs

@@ -51,6 +51,7 @@ const ModelInfo kModel = {
     .max_seq_len = POLICY_MAX_SEQ_LEN,
     .iterations = POLICY_MAX_ITERATIONS,
     .default_recipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.5},
+    .selection = {},
     .layout_hash = kTestLayoutHash,
     .arena_bytes = 256,
     .scratch_floats = 150,
@@ -72,6 +73,7 @@ int forward(policy_handle& handle, const policy_inputs& in, const HaltingRecipe&
     h.halting.push(g_scores[static_cast<size_t>(it)]);
     if (h.halting.should_stop()) break;
   }
+  h.halting.finish();
   for (size_t i = 0; i < h.halting.s().size(); ++i) h.s[i] = static_cast<float>(h.halting.s()[i]);
   for (size_t i = 0; i < h.halting.remaining().size(); ++i) h.remaining[i] = static_cast<float>(h.halting.remaining()[i]);
   out.shape_seq_len = in.seq_len;
@@ -189,9 +191,12 @@ TEST_F(Step, RefusesBadArgumentsNamingWhatIsWrong) {
 }
 
 TEST_F(Step, RefusesBadRecipes) {
-  const policy_recipe unknown = {static_cast<policy_recipe_kind>(3), 0, 0.0};  // in the enum's range, no enumerator
-  EXPECT_EQ(step(&unknown), 1);
-  EXPECT_EQ(error(), "recipe: unknown kind");
+  // (Every value in policy_recipe_kind's range is an enumerator now: no unknown kind to pass.)
+  for (double tau : {-0.1, 1.5}) {
+    const policy_recipe remaining = {POLICY_RECIPE_REMAINING, 0, tau};
+    EXPECT_EQ(step(&remaining), 1);
+    EXPECT_EQ(error(), "recipe remaining: tau must be in [0, 1]");
+  }
   for (int64_t k : {0, 4}) {
     const policy_recipe fixed = {POLICY_RECIPE_FIXED, k, 0.0};
     EXPECT_EQ(step(&fixed), 1);

@@ -419,7 +419,7 @@ TEST(RunImages, ImageFlagEqualsThePreprocessedInputs) {
   const auto shortcut = test::run_cli("run " + hf + " --image " + dir.file("a.png") + " --tokens " + tokens + " -o " + dir.file("a.safetensors"));
   ASSERT_EQ(shortcut.exit_code, 0) << shortcut.output;
 
-  auto inputs = image_file_inputs(hf, {dir.file("a.png")});
+  auto inputs = image_file_inputs(policy_assets(hf, ""), {dir.file("a.png")});
   inputs["input_ids"] = HostTensor::ints({9}, {1, 2, 252, 253, 253, 253, 253, 5, 6});
   write_tensor_file(dir.file("in.safetensors"), inputs);
   ASSERT_EQ(test::run_cli("run " + hf + " --inputs " + dir.file("in.safetensors") + " -o " + dir.file("b.safetensors")).exit_code, 0);
@@ -449,7 +449,7 @@ TEST(RunImages, InstructionIdsAreThePromptThenTheLoopPlaceholders) {
   const Graph graph = load_graph(dir.file("loop.safetensors"));
   const HostTensor grid = HostTensor::ints({2, 3}, {1, 4, 4, 1, 8, 4});
   const std::string text = "put the red block in the bowl";
-  const HostTensor ids = instruction_input_ids(graph, assets, text, &grid);
+  const HostTensor ids = instruction_input_ids(graph, policy_assets(dir.file("loop.safetensors"), assets), text, &grid);
 
   const auto words = tokenizer::Tokenizer::load(assets);
   const std::vector<int64_t> pads{4, 8};
@@ -461,7 +461,7 @@ TEST(RunImages, InstructionIdsAreThePromptThenTheLoopPlaceholders) {
   EXPECT_EQ(ids.i64, expected);
 
   const HostTensor odd = HostTensor::ints({1, 3}, {1, 3, 4});
-  EXPECT_NE(error_of([&] { instruction_input_ids(graph, assets, text, &odd); }).find("multiples of the merge size"), std::string::npos);
+  EXPECT_NE(error_of([&] { instruction_input_ids(graph, policy_assets(dir.file("loop.safetensors"), assets), text, &odd); }).find("multiples of the merge size"), std::string::npos);
 }
 
 }  // namespace

@@ -47,6 +47,16 @@ int64_t token_positions(const int64_t* ids, int64_t seq, const int64_t* wanted, 
   return found;
 }
 
+int64_t last_token_positions(const int64_t* ids, int64_t seq, const int64_t* wanted, int64_t wanted_count, int64_t* out, int64_t count) {
+  const int64_t found = token_positions(ids, seq, wanted, wanted_count, out, 0);
+  if (found < count) return found;
+  int64_t slot = count;
+  for (int64_t i = seq - 1; i >= 0 && slot > 0; --i) {
+    if (std::find(wanted, wanted + wanted_count, ids[i]) != wanted + wanted_count) out[--slot] = i;
+  }
+  return found;
+}
+
 void token_types(const int64_t* ids, int64_t seq, const int64_t* action_ids, int64_t action_count, const int64_t* sufficiency_ids,
                  int64_t sufficiency_count, int64_t* out) {
   for (int64_t i = 0; i < seq; ++i) {

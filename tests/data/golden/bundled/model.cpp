@@ -259,6 +259,7 @@ const ModelInfo kModel = {
     .max_seq_len = kMaxSeq,
     .iterations = kIterations,
     .default_recipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.68},
+    .selection = {HaltingSelection::Rule::kArgmax, false},
     .layout_hash = 0x09a91a036c710c82ull,  // of the packed weights' table bind_weights reads
     .arena_bytes = 2106496,  // the memory plan at S = kMaxSeq
     .scratch_floats = 16384,  // single-threaded kernels
@@ -527,6 +528,7 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     h.halting.push(heads_sufficiency_score[0]);
     if (h.halting.should_stop()) break;
   }
+  h.halting.finish();
   std::memcpy(loop_out, loop_state, S * kHidden * sizeof(float));
 
   // Final norm: the hidden states after the loop
