@@ -6,7 +6,7 @@ packages=(
   build-essential cmake ninja-build pkg-config bc ccache
   libeigen3-dev libopencv-dev libpng-dev libjpeg62-turbo-dev libceres-dev libsuitesparse-dev
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
-  python3 python3-numpy python3-torch
+  python3 python3-numpy python3-torch python3-regex python3-yaml
   libpcre2-dev libutf8proc-dev libicu-dev
 )
 
