@@ -37,12 +37,12 @@ def read(path):
 
 
 def write(path, tensors):
-    """Writes int arrays as I64 and float arrays as F32."""
+    """Writes int arrays as I64 and float arrays as F32; 0-d arrays keep their empty shape."""
     header, chunks, offset = {}, [], 0
     for name in sorted(tensors):
-        a = np.ascontiguousarray(tensors[name])
+        a = np.asarray(tensors[name])
         a = a.astype(np.int64) if a.dtype.kind in "iu" else a.astype(np.float32)
-        raw = a.tobytes()
+        raw = a.tobytes(order="C")
         header[name] = {"dtype": "I64" if a.dtype == np.int64 else "F32", "shape": list(a.shape),
                         "data_offsets": [offset, offset + len(raw)]}
         chunks.append(raw)

@@ -48,8 +48,8 @@ def pos_embed_interpolate(table, grid_thw, merge):
     side = int(round(table.shape[0] ** 0.5))
     out = []
     for t, h, w in grid_thw:
-        hi = torch.linspace(0, side - 1, h, dtype=DT)
-        wi = torch.linspace(0, side - 1, w, dtype=DT)
+        hi = torch.linspace(0, side - 1, h, dtype=table.dtype)
+        wi = torch.linspace(0, side - 1, w, dtype=table.dtype)
         hf, wf = hi.long(), wi.long()
         hc, wc = (hf + 1).clamp(max=side - 1), (wf + 1).clamp(max=side - 1)
         dh, dw = (hi - hf)[:, None], (wi - wf)[None, :]
@@ -86,16 +86,18 @@ def merger(w, prefix, x, hidden, merge, postshuffle):
 
 
 def vision_forward(config, w, pixel_values, grid_thw):
-    """Returns (image_embeds [tokens, out_hidden], [deepstack_j [tokens, out_hidden]])."""
+    """Returns (image_embeds [tokens, out_hidden], [deepstack_j [tokens, out_hidden]]), computed in the
+    weights' dtype (float64 as load() gives them; float32 where a caller converted them)."""
     vc = config["vision_config"]
     d, heads, merge = vc["hidden_size"], vc["num_heads"], vc["spatial_merge_size"]
     hd = d // heads
     p = "model.visual."
-    x = F.linear(torch.as_tensor(pixel_values, dtype=DT), w[p + "patch_embed.proj.weight"].reshape(d, -1), w[p + "patch_embed.proj.bias"])
+    dt = w[p + "patch_embed.proj.weight"].dtype
+    x = F.linear(torch.as_tensor(pixel_values, dtype=dt), w[p + "patch_embed.proj.weight"].reshape(d, -1), w[p + "patch_embed.proj.bias"])
     x = x + pos_embed_interpolate(w[p + "pos_embed.weight"], grid_thw, merge)
     spatial = hd // 2
-    inv = 1.0 / (vc.get("rope_theta", 10000.0) ** (torch.arange(0, spatial, 2, dtype=DT) / spatial))
-    coords = patch_coords(grid_thw, merge).to(DT)
+    inv = 1.0 / (vc.get("rope_theta", 10000.0) ** (torch.arange(0, spatial, 2, dtype=dt) / spatial))
+    coords = patch_coords(grid_thw, merge).to(dt)
     angles = torch.cat([coords[:, 0:1] * inv, coords[:, 1:2] * inv], dim=-1)
     emb = torch.cat([angles, angles], dim=-1)
     cos, sin = emb.cos()[:, None, :], emb.sin()[:, None, :]
@@ -151,19 +153,43 @@ def rms_norm(x, weight, eps):
     return x * torch.rsqrt(x.pow(2).mean(-1, keepdim=True) + eps) * weight
 
 
-def text_forward(config, w, ids, position_ids, image_embeds=None, deepstack=()):
-    """Qwen3VLTextModel + lm_head: returns (hidden_states, logits)."""
-    tc = config["text_config"]
-    eps, heads, kv, hd = tc["rms_norm_eps"], tc["num_attention_heads"], tc["num_key_value_heads"], tc["head_dim"]
-    p = "model.language_model."
+def text_rope(tc, position_ids, dtype=DT):
+    """Interleaved M-RoPE tables (cos, sin), each [S, 1, head_dim], from position_ids [3, S]."""
+    hd = tc["head_dim"]
     section = (tc.get("rope_scaling") or tc.get("rope_parameters"))["mrope_section"]
-    inv = 1.0 / (tc.get("rope_theta", 10000.0) ** (torch.arange(0, hd, 2, dtype=DT) / hd))
-    freqs = position_ids.to(DT)[..., None] * inv  # [3, S, hd/2]
+    inv = 1.0 / (tc.get("rope_theta", 10000.0) ** (torch.arange(0, hd, 2, dtype=dtype) / hd))
+    freqs = position_ids.to(dtype)[..., None] * inv  # [3, S, hd/2]
     mixed = freqs[0].clone()
     for dim, offset in ((1, 1), (2, 2)):
         mixed[..., offset:section[dim] * 3:3] = freqs[dim, ..., offset:section[dim] * 3:3]
     emb = torch.cat([mixed, mixed], dim=-1)
-    cos, sin = emb.cos()[:, None, :], emb.sin()[:, None, :]
+    return emb.cos()[:, None, :], emb.sin()[:, None, :]
+
+
+def decoder_layer(tc, w, b, h, cos, sin, causal):
+    """One Qwen3-VL text decoder layer (weights under prefix b) on h [S, H]; causal: additive mask."""
+    eps, heads, kv, hd = tc["rms_norm_eps"], tc["num_attention_heads"], tc["num_key_value_heads"], tc["head_dim"]
+    seq = h.shape[0]
+    x = rms_norm(h, w[b + "input_layernorm.weight"], eps)
+    q = rms_norm(F.linear(x, w[b + "self_attn.q_proj.weight"]).view(seq, heads, hd), w[b + "self_attn.q_norm.weight"], eps)
+    k = rms_norm(F.linear(x, w[b + "self_attn.k_proj.weight"]).view(seq, kv, hd), w[b + "self_attn.k_norm.weight"], eps)
+    v = F.linear(x, w[b + "self_attn.v_proj.weight"]).view(seq, kv, hd)
+    q, k = q * cos + rotate_half(q) * sin, k * cos + rotate_half(k) * sin
+    k, v = k.repeat_interleave(heads // kv, dim=1), v.repeat_interleave(heads // kv, dim=1)
+    scores = torch.einsum("shd,thd->hst", q, k) * hd ** -0.5 + causal
+    a = torch.einsum("hst,thd->shd", scores.softmax(-1), v).reshape(seq, heads * hd)
+    h = h + F.linear(a, w[b + "self_attn.o_proj.weight"])
+    x = rms_norm(h, w[b + "post_attention_layernorm.weight"], eps)
+    return h + F.linear(F.silu(F.linear(x, w[b + "mlp.gate_proj.weight"])) * F.linear(x, w[b + "mlp.up_proj.weight"]),
+                        w[b + "mlp.down_proj.weight"])
+
+
+def text_forward(config, w, ids, position_ids, image_embeds=None, deepstack=()):
+    """Qwen3VLTextModel + lm_head: returns (hidden_states, logits)."""
+    tc = config["text_config"]
+    eps = tc["rms_norm_eps"]
+    p = "model.language_model."
+    cos, sin = text_rope(tc, position_ids)
     ids = torch.as_tensor(ids)
     h = w[p + "embed_tokens.weight"][ids].clone()
     rows = torch.nonzero(ids == config["image_token_id"])[:, 0]
@@ -172,19 +198,7 @@ def text_forward(config, w, ids, position_ids, image_embeds=None, deepstack=()):
     seq = len(ids)
     causal = torch.full((seq, seq), float("-inf"), dtype=DT).triu(1)
     for i in range(tc["num_hidden_layers"]):
-        b = f"{p}layers.{i}."
-        x = rms_norm(h, w[b + "input_layernorm.weight"], eps)
-        q = rms_norm(F.linear(x, w[b + "self_attn.q_proj.weight"]).view(seq, heads, hd), w[b + "self_attn.q_norm.weight"], eps)
-        k = rms_norm(F.linear(x, w[b + "self_attn.k_proj.weight"]).view(seq, kv, hd), w[b + "self_attn.k_norm.weight"], eps)
-        v = F.linear(x, w[b + "self_attn.v_proj.weight"]).view(seq, kv, hd)
-        q, k = q * cos + rotate_half(q) * sin, k * cos + rotate_half(k) * sin
-        k, v = k.repeat_interleave(heads // kv, dim=1), v.repeat_interleave(heads // kv, dim=1)
-        scores = torch.einsum("shd,thd->hst", q, k) * hd ** -0.5 + causal
-        a = torch.einsum("hst,thd->shd", scores.softmax(-1), v).reshape(seq, heads * hd)
-        h = h + F.linear(a, w[b + "self_attn.o_proj.weight"])
-        x = rms_norm(h, w[b + "post_attention_layernorm.weight"], eps)
-        h = h + F.linear(F.silu(F.linear(x, w[b + "mlp.gate_proj.weight"])) * F.linear(x, w[b + "mlp.up_proj.weight"]),
-                         w[b + "mlp.down_proj.weight"])
+        h = decoder_layer(tc, w, f"{p}layers.{i}.", h, cos, sin, causal)
         if i < len(deepstack):
             h[rows] = h[rows] + deepstack[i]
     hidden = rms_norm(h, w[p + "norm.weight"], eps)
