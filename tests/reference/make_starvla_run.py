@@ -131,7 +131,7 @@ def halting_weights(init):
     q = HIDDEN // 4
     return {"halting_projector.0.weight": init.linear(q, HIDDEN, 2.0), "halting_projector.0.bias": init.normal(q, std=0.1),
             "halting_projector.1.weight": init.gain(q), "halting_projector.1.bias": init.normal(q, std=0.1),
-            "halting_projector.3.weight": init.linear(1, q, 3.0), "halting_projector.3.bias": init.normal(1, std=0.3)}
+            "halting_projector.3.weight": init.linear(1, q, 4.0), "halting_projector.3.bias": init.normal(1, std=0.3)}
 
 
 def action_weights(init):
@@ -140,7 +140,7 @@ def action_weights(init):
     w = {"layer_norm1.weight": init.gain(HIDDEN), "layer_norm1.bias": init.normal(HIDDEN, std=0.1),
          "fc1.weight": init.linear(h2, HIDDEN), "fc1.bias": init.normal(h2, std=0.1),
          "layer_norm2.weight": init.gain(h2), "layer_norm2.bias": init.normal(h2, std=0.1),
-         "fc2.weight": init.linear(ACTION_DIM, h2, 0.8), "fc2.bias": init.normal(ACTION_DIM, std=0.2)}
+         "fc2.weight": init.linear(ACTION_DIM, h2, 0.6), "fc2.bias": init.normal(ACTION_DIM, std=0.1)}
     for b in range(2):
         p = f"mlp_resnet_blocks.{b}.ffn."
         w.update({p + "0.weight": init.gain(h2), p + "0.bias": init.normal(h2, std=0.1),
@@ -267,7 +267,7 @@ def test_frames(seed, size=224):
     return frames
 
 
-def main():
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("out_dir")
     parser.add_argument("--layers-per-block", type=int, required=True, help="L = framework.qwenvl.num_preserved_layers")
@@ -276,7 +276,7 @@ def main():
     parser.add_argument("--format", choices=("pt", "safetensors"), required=True)
     parser.add_argument("--stop-threshold", type=float, required=True)
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.layers_per_block < 1 or args.layers_per_block * args.loops != LOOP_PRODUCT:
         sys.exit(f"make_starvla_run: --layers-per-block {args.layers_per_block} x --loops {args.loops} must be "
                  f"{LOOP_PRODUCT} (the authors' Qwen3VLTextModel asserts num_preserved_layers * num_loop == 24)")

@@ -90,6 +90,15 @@ def load_state_dict(path, dtype):
     return out
 
 
+def field(tree, dotted, label):
+    """tree["a"]["b"]... for dotted "a.b", or a RunError naming the file and the missing key."""
+    for key in dotted.split("."):
+        if not isinstance(tree, dict) or key not in tree:
+            raise RunError(f"{label}: no {dotted}")
+        tree = tree[key]
+    return tree
+
+
 def load_run(run_dir, base_dir, checkpoint, dtype):
     with open(os.path.join(run_dir, "config.yaml"), encoding="utf-8") as f:
         cfg = yaml.safe_load(f)
@@ -99,18 +108,21 @@ def load_run(run_dir, base_dir, checkpoint, dtype):
         hf = json.load(f)
     with open(os.path.join(base_dir, "preprocessor_config.json"), encoding="utf-8") as f:
         pre = json.load(f)
-    qwenvl = cfg["framework"]["qwenvl"]
-    action_cfg = cfg["framework"]["action_model"]
+    yaml_label = os.path.join(run_dir, "config.yaml")
+    get = lambda dotted: field(cfg, dotted, yaml_label)
+    if get("datasets.vla_data").get("image_size"):
+        # predict_action would resize_images() the frames first; this reference does not model that step.
+        raise RunError(f"{yaml_label}: datasets.vla_data.image_size is set; only runs without it are supported")
     path = checkpoint or latest_checkpoint(run_dir)
-    run = {
-        "L": int(qwenvl["num_preserved_layers"]), "N": int(qwenvl["num_loop"]),
-        "stop_threshold": float(qwenvl["stop_threshold"]),
-        "cot_prompt": cfg["datasets"]["vla_data"].get("CoT_prompt"),
-        "chunk": int(action_cfg["past_action_window_size"]) + 1 + int(action_cfg["future_action_window_size"]),
-        "action_stats": stats["franka"]["action"], "hf": hf, "preprocessor": pre, "checkpoint": path,
-        "weights": load_state_dict(path, dtype),
+    return {
+        "L": int(get("framework.qwenvl.num_preserved_layers")), "N": int(get("framework.qwenvl.num_loop")),
+        "stop_threshold": float(get("framework.qwenvl.stop_threshold")),
+        "cot_prompt": get("datasets.vla_data").get("CoT_prompt"),
+        "chunk": int(get("framework.action_model.past_action_window_size")) + 1
+                 + int(get("framework.action_model.future_action_window_size")),
+        "action_stats": field(stats, "franka.action", os.path.join(run_dir, "dataset_statistics.json")),
+        "hf": hf, "preprocessor": pre, "checkpoint": path, "weights": load_state_dict(path, dtype),
     }
-    return run
 
 
 # ---- prompt ------------------------------------------------------------------------------------
@@ -165,8 +177,11 @@ def unnormalize(actions, stats):
 
 # ---- the forward -------------------------------------------------------------------------------
 
-def forward(run, frames, instruction, dtype, loop_tokens=3, select="argmax", resize="native"):
+def forward(run, frames, instruction, dtype, loop_tokens=3, select="argmax", resize="native", trace=None):
+    """trace: a list that receives every decoder-layer output in call order, after the input embeddings
+    (what the authors' check_model_inputs hook records as hidden_states), for cross-checks."""
     w, hf = run["weights"], run["hf"]
+    record = trace.append if trace is not None else (lambda x: None)
     tc, L, N = hf["text_config"], run["L"], run["N"]
     for i in range(ANCHORS + L):
         if f"{LM}layers.{i}.input_layernorm.weight" not in w:
@@ -186,11 +201,13 @@ def forward(run, frames, instruction, dtype, loop_tokens=3, select="argmax", res
     rows = torch.nonzero(ids_t == hf["image_token_id"])[:, 0]
     h = w[LM + "embed_tokens.weight"][ids_t].clone()
     h[rows] = image_embeds
+    record(h)
     causal = torch.full((len(ids), len(ids)), float("-inf"), dtype=dtype).triu(1)
     layer = lambda i, x: vr.decoder_layer(tc, w, f"{LM}layers.{i}.", x, cos, sin, causal)
     for i in range(ANCHORS):
         h = layer(i, h)
-        if i < min(3, len(deepstack)):
+        record(h)
+        if i < min(3, len(deepstack)):  # in place, as _deepstack_process: the recorded entry changes too
             h[rows] = h[rows] + deepstack[i]
 
     act_rows = action_positions(ids, run["chunk"])
@@ -199,6 +216,7 @@ def forward(run, frames, instruction, dtype, loop_tokens=3, select="argmax", res
     for n in range(N):
         for j in range(L):
             h = layer(ANCHORS + j, h)
+            record(h)
             if j == 0:  # hidden_states[:, 5::L]: the first block layer's output, pre-norm
                 actions.append(action_head(w, h[act_rows]))
         s = halting_score(w, h[-1])[0]
@@ -225,7 +243,7 @@ def forward(run, frames, instruction, dtype, loop_tokens=3, select="argmax", res
     }
 
 
-def main():
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--run", required=True, help="StarVLA run directory (config.yaml, dataset_statistics.json, checkpoints/)")
     parser.add_argument("--base", required=True, help="the HF Qwen3-VL directory the run was trained from")
@@ -240,7 +258,7 @@ def main():
                         help="argmax of the absorbed p (VLM4A, newest) or the last iteration (older)")
     parser.add_argument("--resize", choices=("native", "float"), default="native",
                         help="torchvision's uint8 CPU bicubic (native) or its float path")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     dtype = torch.float32 if args.precision == "f32" else torch.float64
     try:
         run = load_run(args.run, args.base, args.checkpoint, dtype)
