@@ -10,3 +10,7 @@ target_link_options(fuzz_graph_text PRIVATE -fsanitize=fuzzer)
 add_executable(fuzz_tokenizer fuzz_tokenizer.cpp)
 target_link_libraries(fuzz_tokenizer PRIVATE loopvla_tokenizer)
 target_link_options(fuzz_tokenizer PRIVATE -fsanitize=fuzzer)
+
+add_executable(fuzz_torch_archive fuzz_torch_archive.cpp)
+target_link_libraries(fuzz_torch_archive PRIVATE loopvla_importer)
+target_link_options(fuzz_torch_archive PRIVATE -fsanitize=fuzzer)

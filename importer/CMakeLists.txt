@@ -10,5 +10,8 @@ add_library(loopvla_importer
   seeded_values.cpp
   tensor_store.cpp
   tensor_table.cpp
+  torch_archive.cpp
+  torch_pickle.cpp
+  zip_archive.cpp
 )
 target_link_libraries(loopvla_importer PUBLIC loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime nlohmann_json::nlohmann_json)

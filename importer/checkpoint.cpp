@@ -120,7 +120,7 @@ void check_tensor_values(const TensorStore& store) {
       const Slice& s = slices[i];
       const DType dtype = s.ref->info->dtype;
       const size_t elem = dtype_size(dtype);
-      const uint64_t offset = s.ref->file->header().data_start + s.ref->info->begin + s.first_element * elem;
+      const uint64_t offset = s.ref->file->data_start() + s.ref->info->begin + s.first_element * elem;
       size_t chunk_first = s.first_element;
       std::optional<size_t> bad;
       s.ref->file->mapping().stream(offset, s.element_count * elem, buffer, [&](std::span<const std::byte> chunk) {

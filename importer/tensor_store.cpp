@@ -21,11 +21,29 @@ void check_shard_name(const std::string& index_path, const std::string& tensor, 
 
 }  // namespace
 
+const TensorFile* TensorStore::add_source(const MappedFile& mapping, uint64_t data_start) {
+  sources_.push_back(std::make_unique<TensorFile>(mapping, data_start));
+  return sources_.back().get();
+}
+
 TensorStore TensorStore::open_file(const std::string& path) {
   TensorStore store;
   store.files_.push_back(std::make_unique<SafetensorsFile>(path));
   const SafetensorsFile* file = store.files_.back().get();
-  for (const auto& info : file->tensors()) store.tensors_.emplace(info.name, TensorRef{file, &info});
+  const TensorFile* source = store.add_source(file->mapping(), file->header().data_start);
+  for (const auto& info : file->tensors()) store.tensors_.emplace(info.name, TensorRef{source, &info});
+  return store;
+}
+
+TensorStore TensorStore::open_torch_archive(const std::string& path) {
+  TensorStore store;
+  store.archives_.push_back(std::make_unique<TorchArchive>(path));
+  const TorchArchive* archive = store.archives_.back().get();
+  const TensorFile* source = store.add_source(archive->mapping(), 0);  // archive offsets are file offsets
+  for (const auto& info : archive->tensors()) store.tensors_.emplace(info.name, TensorRef{source, &info});
+  if (!archive->contents().wrapper_key.empty()) {
+    store.notes_.push_back("the state dict was read from the '" + archive->contents().wrapper_key + "' entry of " + path);
+  }
   return store;
 }
 
@@ -48,6 +66,7 @@ TensorStore TensorStore::open_index(const std::string& index_path) {
   for (const auto& shard : shard_names) {
     store.files_.push_back(std::make_unique<SafetensorsFile>((dir / shard).string()));
     const SafetensorsFile* file = store.files_.back().get();
+    const TensorFile* source = store.add_source(file->mapping(), file->header().data_start);
     for (const auto& info : file->tensors()) {
       const auto mapped = shard_of.find(info.name);
       if (mapped == shard_of.end()) {
@@ -59,7 +78,7 @@ TensorStore TensorStore::open_index(const std::string& index_path) {
       if (mapped->second != shard) {
         throw InputError(file->path() + ": tensor '" + info.name + "' is mapped to " + mapped->second + " in the index");
       }
-      store.tensors_.emplace(info.name, TensorRef{file, &info});
+      store.tensors_.emplace(info.name, TensorRef{source, &info});
     }
   }
   for (const auto& [tensor, shard] : shard_of) {
@@ -91,8 +110,15 @@ const TensorRef* TensorStore::find(const std::string& name) const {
 
 uint64_t TensorStore::bytes_on_disk() const {
   uint64_t total = 0;
-  for (const auto& f : files_) total += f->file_size();
+  for (const auto& f : sources_) total += f->mapping().bytes().size();
   return total;
+}
+
+TensorStore open_checkpoint_file(const std::string& path) {
+  const std::string suffix = fs::path(path).extension().string();
+  if (suffix == ".safetensors") return TensorStore::open_file(path);
+  if (suffix == ".pt" || suffix == ".pth") return TensorStore::open_torch_archive(path);
+  throw InputError(path + ": unknown checkpoint suffix '" + suffix + "' (expected .safetensors, .pt or .pth)");
 }
 
 }  // namespace loopvla

@@ -17,6 +17,7 @@ endfunction()
 
 loopvla_test(dtype_test dtype_test.cpp)
 loopvla_test(safetensors_test safetensors_test.cpp safetensors_writer_test.cpp)
+loopvla_test(torch_archive_test torch_archive_test.cpp)
 loopvla_test(importer_test hf_config_test.cpp checkpoint_test.cpp fixtures_test.cpp synth_test.cpp)
 loopvla_test(cli_test cli_test.cpp logits_test.cpp)
 loopvla_test(graph_test graph_test.cpp positions_test.cpp ops_test.cpp fusion_test.cpp)
