@@ -163,6 +163,11 @@ def f32_bytes(n):
     return struct.pack("<%df" % n, *[float(i) for i in range(n)])
 
 
+def stamped(name):
+    """A zipfile entry with a fixed date, so rerunning the script rewrites the same bytes."""
+    return zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+
+
 def write_overlapping_zip(file_name):
     """Two central entries whose ranges overlap: data.pkl's local header lies inside version's data."""
     pickle = state_pickle([])
@@ -207,15 +212,15 @@ def save_crafted_fixtures():
     with zipfile.ZipFile(path("duplicate.pt"), "w") as z, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # zipfile warns about the duplicate it is asked to write
         for name, data in version_records(state_pickle([])) + [("version", b"3\n")]:
-            z.writestr("duplicate/" + name, data)
+            z.writestr(stamped("duplicate/" + name), data)
     with zipfile.ZipFile(path("traversal.pt"), "w") as z:
         for name, data in version_records(state_pickle([])) + [("../../etc/passwd", b"x")]:
-            z.writestr("traversal/" + name, data)
+            z.writestr(stamped("traversal/" + name), data)
     # The dtypes fixture with its data.pkl deflated, as a re-zipping tool would leave it.
     with zipfile.ZipFile(path("dtypes.pt")) as src, zipfile.ZipFile(path("compressed.pt"), "w") as dst:
         for info in src.infolist():
             method = zipfile.ZIP_DEFLATED if info.filename.endswith("data.pkl") else zipfile.ZIP_STORED
-            dst.writestr(info.filename, src.read(info.filename), compress_type=method)
+            dst.writestr(stamped(info.filename), src.read(info.filename), compress_type=method)
 
 
 if __name__ == "__main__":
