@@ -73,6 +73,12 @@ const StorageType* find_storage_type(std::string_view name) {
 
 constexpr const char* kWrapperKeys[] = {"state_dict", "model", "module"};
 
+// Values the memo lets a pickle reference many times are copied into each tensor: bounding them
+// keeps a small file from asking for a quadratic amount of memory. Real ones are far smaller
+// (keys are decimal numbers, locations "cpu" or "cuda:N", PyTorch allows 64 dimensions).
+constexpr size_t kMaxDims = 64;
+constexpr size_t kMaxStorageText = 64;
+
 class Unpickler {
  public:
   Unpickler(std::span<const std::byte> bytes, const std::string& label) : bytes_(bytes), label_(label) {}
@@ -298,6 +304,7 @@ void Unpickler::op_persistent_id() {
   if (it[1]->kind != Kind::kGlobal || it[1]->callable != Callable::kStorageType) bad("the second item is not a storage type");
   if (it[2]->kind != Kind::kString || it[3]->kind != Kind::kString) bad("key or location is not a string");
   if (it[4]->kind != Kind::kInt || it[4]->integer < 0) bad("numel is not a non-negative integer");
+  if (it[2]->text.size() > kMaxStorageText || it[3]->text.size() > kMaxStorageText) bad("key or location is too long");
   Value* s = make(Kind::kStorage);
   const StorageType* type = find_storage_type(it[1]->text);
   s->storage = PickledStorage{type->name, type->dtype, it[2]->text, it[3]->text, static_cast<uint64_t>(it[4]->integer)};
@@ -322,6 +329,7 @@ const Value* Unpickler::rebuild_tensor(const std::vector<const Value*>& a) {
   if (a[1]->kind != Kind::kInt || !is_int_tuple(a[2]) || !is_int_tuple(a[3])) {
     fail("_rebuild_tensor_v2 needs an integer offset and integer tuples for size and stride");
   }
+  if (a[2]->items.size() > kMaxDims || a[3]->items.size() > kMaxDims) fail("tensor has more than " + std::to_string(kMaxDims) + " dimensions");
   if (a[4]->kind != Kind::kBool) fail("_rebuild_tensor_v2's requires_grad is not a bool");
   if (!is_empty_dict(a[5])) fail("_rebuild_tensor_v2's backward hooks must be an empty OrderedDict");
   if (a.size() == 7 && a[6]->kind != Kind::kNone && !is_empty_dict(a[6])) fail("tensor metadata (a tensor subclass state) is not supported");

@@ -237,6 +237,9 @@ TEST(TorchPickle, RefusesWhatAStateDictNeverHolds) {
       {proto + "X\x02\x00\x00\x00\xc0\xaf"s, "not valid UTF-8"},
       {proto + "t"s, "has no MARK to pop to"},
       {proto + "(R"s, "pops an empty stack (or across a MARK)"},
+      {proto + "(X\x07\x00\x00\x00storagectorch\nFloatStorage\nX\x41\x00\x00\x00"s + std::string(65, '7') +
+           "X\x03\x00\x00\x00" "cpuK\x01tQ."s,
+       "key or location is too long"},
   };
   for (const auto& c : cases) {
     const std::string message = pickle_error(c.pickle);
