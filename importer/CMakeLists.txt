@@ -12,6 +12,9 @@ add_library(loopvla_importer
   starvla_run.cpp
   tensor_store.cpp
   tensor_table.cpp
+  torch_archive.cpp
+  torch_pickle.cpp
+  zip_archive.cpp
 )
 target_link_libraries(loopvla_importer PUBLIC loopvla_passes loopvla_graph loopvla_runtime_io loopvla_runtime nlohmann_json::nlohmann_json)
 target_link_libraries(loopvla_importer PRIVATE yaml-cpp)
