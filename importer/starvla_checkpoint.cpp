@@ -93,12 +93,6 @@ ModelConfig base_config(const std::string& base_dir, int64_t layers) {
 
 }  // namespace
 
-TensorStore open_checkpoint_file(const std::string& path) {
-  const std::string ext = fs::path(path).extension().string();
-  if (ext == ".safetensors") return TensorStore::open_file(path);
-  throw InputError(path + ": a checkpoint must be a .safetensors or .pt file");
-}
-
 StarvlaCheckpoint open_starvla_checkpoint(const StarvlaRun& run, const std::string& base_dir, const LoopSpec& spec) {
   const int64_t layers = kStarvlaAnchorLayers + run.config.block_layers;
   ModelConfig config = base_config(base_dir, layers);

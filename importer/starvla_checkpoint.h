@@ -32,7 +32,4 @@ struct StarvlaCheckpoint {
 // `spec` is the resolved conversion spec (placeholder ids filled in).
 StarvlaCheckpoint open_starvla_checkpoint(const StarvlaRun& run, const std::string& base_dir, const LoopSpec& spec);
 
-// The run's checkpoint file: .safetensors or a PyTorch .pt archive.
-TensorStore open_checkpoint_file(const std::string& path);
-
 }  // namespace loopvla
