@@ -1,8 +1,11 @@
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
 
 #include "cli/commands.h"
+#include "codegen/codegen.h"
+#include "pipeline/preprocess.h"
 #include "runtime/io/atomic_file.h"
 #include "runtime/error.h"
 #include "verify/verify.h"
@@ -11,7 +14,7 @@ namespace loopvla::cli {
 
 Command add_verify(CLI::App& app) {
   struct Args {
-    std::string a, b, json, check_stat = "elementwise", mark;
+    std::string a, b, json, check_stat = "elementwise", mark, assets;
     VerifyOptions options;
   };
   auto args = std::make_shared<Args>();
@@ -33,11 +36,21 @@ Command add_verify(CLI::App& app) {
   sub->add_option("--plot", o.plot_dir, "write PNG charts of the error per layer and per iteration");
   sub->add_option("--threads", o.threads, "kernel threads of each side, interpreter or generated runtime (default: the CPUs this process may run on; results do not depend on it)")->check(CLI::NonNegativeNumber);
   sub->add_option("--recipe", o.recipe, "halting recipe for both models: fixed:K | optimal | adaptive:THETA");
+  sub->add_option("--assets", args->assets,
+                  "directory with the preprocessor_config.json that turns the inputs' camera frames into a model's pixel_values "
+                  "(default: a generated runtime side's own)");
   return [args] {
     VerifyOptions& opts = args->options;
     if (!args->mark.empty() && args->mark != "all") throw InputError("--mark accepts only 'all'");
     if (!(opts.tolerance.atol >= 0) || !(opts.tolerance.rtol >= 0)) throw InputError("--atol and --rtol must be non-negative");
     opts.mark_all = args->mark == "all";
+    // A generated runtime preprocesses frames with the parameters it was generated with; the model side uses the same.
+    for (const std::string& side : {args->b, args->a}) {
+      if (args->assets.empty() && codegen::is_generated_project(side) && std::filesystem::exists(std::filesystem::path(side) / "preprocessor_config.json")) {
+        args->assets = side;
+      }
+    }
+    if (!args->assets.empty()) opts.preprocessor = read_preprocessor_config(args->assets);
     opts.tolerance = Tolerance::parse_stat(opts.tolerance, args->check_stat);
     const VerifyResult result = verify_models(args->a, args->b, opts);
     std::cout << result.text;

@@ -20,6 +20,7 @@ add_custom_command(
 add_library(loopvla_codegen
   dimension_names.cpp
   emit_model.cpp
+  frame_input.cpp
   project.cpp
   weights_layout.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_runtime.cpp

@@ -10,16 +10,35 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "graph/ir.h"
+#include "runtime/preprocess/image_preprocess.h"
 
 namespace loopvla::codegen {
+
+// Camera frames the generated runtime preprocesses itself (a model with a vision tower): `views`
+// RGB uint8 frames of height x width, each preprocessed as transformers' image processor with
+// `config` to the grid the tower was converted for (graph attribute image_grids, in order).
+struct FrameInput {
+  int64_t views = 0, height = 0, width = 0;
+  PreprocessorConfig config;
+  std::string config_json;  // preprocessor_config.json as read; copied into the project for `verify`
+};
 
 struct CodegenOptions {
   int64_t max_seq_len = 0;  // 0: the graph's bound, at most kDefaultMaxSeqLen
   std::string source;       // shown in the generated files' header comments
+  std::optional<FrameInput> frames;
 };
+
+// The tower's grids (t, h, w per image) from the graph attribute image_grids; none without a tower.
+std::vector<int64_t> image_grids_of(const Graph& graph);
+
+// Checks `frames` against the graph: a tower exists, views = its images, every grid t = 1 and
+// each frame preprocessed to its grid (smart_resize). InputError naming the mismatch.
+void check_frame_input(const Graph& graph, const FrameInput& frames);
 
 inline constexpr int64_t kDefaultMaxSeqLen = 1024;
 
@@ -30,9 +49,10 @@ struct CodegenReport {
 };
 
 // Writes the project into `dir` (built under a temporary name and renamed into place; an existing
-// `dir` is replaced only when it is itself a generated project). Throws InputError for graphs
-// codegen cannot express, naming the op.
-CodegenReport generate_project(const Graph& graph, const std::string& dir, const CodegenOptions& options);
+// `dir` is replaced only when it is itself a generated project). Folds the vision tower's grid
+// constants into `graph` first (fold_vision_constants). Throws InputError for graphs codegen
+// cannot express, naming the op.
+CodegenReport generate_project(Graph& graph, const std::string& dir, const CodegenOptions& options);
 
 // Configures and builds DIR/build with CMake (the compiler loopvla was built with, Release).
 // Throws InputError with the end of the build log when the build fails.

@@ -1,6 +1,7 @@
 #include "codegen/emit_model.h"
 
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <functional>
 #include <set>
@@ -39,6 +40,7 @@ class ModelEmitter {
     name_inputs_and_outputs();
     Code forward;
     forward.indent = 1;
+    if (pixel_values_ != kNoValue) emit_frames(forward);
     emit_block(g_.top(), forward);
     emit_outputs(forward);
     ModelSources out;
@@ -86,6 +88,10 @@ class ModelEmitter {
       inputs_.push_back(id);
       input_field_[id] = identifier(attr_string(n, "name"));
       expr_[id] = "in." + input_field_[id];
+      if (options_.frames && attr_string(n, "name") == "pixel_values") {
+        pixel_values_ = id;
+        expr_[id] = "pixel_values";  // the frames preprocessed, or the caller's
+      }
     }
     for (const auto& [name, id] : g_.outputs()) output_field_.push_back(identifier(name));
   }
@@ -307,9 +313,65 @@ class ModelEmitter {
       }
       case OpKind::kLoop: return emit_loop(id, c);
       case OpKind::kLoopHalting: return emit_loop_halting(id, c);
+      case OpKind::kVisionRope: return emit_vision_rope(id, c);
+      case OpKind::kSegmentAttention: return emit_segment_attention(id, c);
+      case OpKind::kStack: return emit_stack(id, c);
       default: break;
     }
     throw InputError("codegen: op " + std::string(op_kind_name(n.kind)) + " ('" + n.name + "') has no generated form");
+  }
+
+  // pixel_values from the step's camera frames (runtime/preprocess, prepared at open), unless the
+  // caller gives pixel_values itself.
+  void emit_frames(Code& c) {
+    const FrameInput& f = *options_.frames;
+    c.line("// Camera frames -> pixel_values: the image processor, prepared at open for kViews x kFrameHeight x kFrameWidth");
+    c.line("const float* pixel_values = in.pixel_values;");
+    c.line("if (in.frames != nullptr) {");
+    c.line("  if (in.pixel_values != nullptr) return h.fail(\"give frames or pixel_values, not both\");");
+    c.line("  if (in.frame_height != kFrameHeight || in.frame_width != kFrameWidth) {");
+    c.line("    return h.fail(\"frames are %lldx%lld (width x height) but the runtime was generated for " + std::to_string(f.views) + " view(s) of " +
+           std::to_string(f.width) + "x" + std::to_string(f.height) + "\", static_cast<long long>(in.frame_width), static_cast<long long>(in.frame_height));");
+    c.line("  }");
+    c.line("  for (int64_t view = 0; view < kViews; ++view) {");
+    c.line("    h.preprocess.run(in.frames + view * kFrameHeight * kFrameWidth * 3, h.pixels.data() + view * h.preprocess.rows() * h.preprocess.row_size());");
+    c.line("  }");
+    c.line("  pixel_values = h.pixels.data();");
+    c.line("}");
+  }
+
+  // The tower's 2-D RoPE on angles folded at codegen (fold_vision_constants): a table read.
+  void emit_vision_rope(ValueId id, Code& c) {
+    const Node& n = g_.node(id);
+    const auto& op = n.operands;
+    if (op.size() != 3) throw std::logic_error("codegen: " + n.name + ": vision_rope's angles were not folded into tables");
+    uses_vision_ = true;
+    const std::string y = declare(id, c);
+    c.line("k::vision_rope_apply(" + x(op[0]) + ", " + dim(id, 0) + ", " + dim(id, 1) + ", " + dim(id, 2) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + y + ");");
+  }
+
+  // Attention within each frame: the decoder's threaded kernel once per segment.
+  void emit_segment_attention(ValueId id, Code& c) {
+    const Node& n = g_.node(id);
+    const auto& op = n.operands;
+    uses_vision_ = true;
+    const std::vector<int64_t>& segments = attr_ints(n, "segments");
+    if (!segment_arrays_.count(segments)) segment_arrays_[segments] = constant_array("vision.segments" + std::to_string(segment_arrays_.size()), segments);
+    const std::string& lengths = segment_arrays_.at(segments);
+    const int64_t longest = *std::max_element(segments.begin(), segments.end());
+    note_context_scratch("k::attention_context_scratch_floats(" + std::to_string(longest) + ", " + std::to_string(n.type.dims[2]) + ", threads)", n);
+    const std::string y = declare(id, c);
+    c.line("k::segment_attention(kFast, " + x(op[0]) + ", " + x(op[1]) + ", " + x(op[2]) + ", " + dim(id, 1) + ", " + dim(id, 2) + ", " +
+           float_literal(static_cast<float>(attr_float(n, "scale"))) + ", " + lengths + ", " + y + ", ctx);");
+  }
+
+  // Same-typed values one after another (the DeepStack feature sets).
+  void emit_stack(ValueId id, Code& c) {
+    const Node& n = g_.node(id);
+    const std::string y = declare(id, c);
+    for (size_t i = 0; i < n.operands.size(); ++i) {
+      c.line("std::memcpy(" + offset_into(y, std::to_string(i), count(n.operands[i])) + ", " + x(n.operands[i]) + ", " + bytes(n.operands[i]) + ");");
+    }
   }
 
   void emit_embed(ValueId id, Code& c) {
@@ -561,6 +623,8 @@ class ModelEmitter {
 
   std::string policy_header() const;
   std::string placeholder_macros() const;
+  std::string frame_constants() const;
+  std::string frame_macros() const;
   std::string model_source(const std::string& forward);
   std::string tensor_tables() const;
   std::string model_info() const;
@@ -586,13 +650,16 @@ class ModelEmitter {
   std::vector<std::string> output_field_;
   std::set<std::string> used_;
   std::map<std::string, std::string> rope_constants_;
+  std::map<std::vector<int64_t>, std::string> segment_arrays_;  // one array per distinct frame lengths
   std::ostringstream constants_;
   std::string section_;
   bool in_loop_ = false;
+  bool uses_vision_ = false;  // model.cpp includes the vision kernels
   int64_t scratch_floats_ = 0;
   int64_t decoded_floats_ = 0;
   std::vector<std::pair<std::string, std::string>> context_scratch_;  // sizing call, the first op it is for
   ValueId loop_ = kNoValue;
+  ValueId pixel_values_ = kNoValue;  // with frames: the input they are preprocessed into
   HaltingRecipe default_recipe_;
 };
 
@@ -619,6 +686,34 @@ std::string ModelEmitter::summary() const {
   }
   out << ". Sequence length S: 1.." << options_.max_seq_len << "; arena " << plan_.arena_bytes << " bytes (memory plan at S = " << options_.max_seq_len
       << "); packed weights " << layout_.payload_bytes << " bytes.";
+  return out.str();
+}
+
+// The frames' size and the image processor's parameters (preprocessor_config.json), as constants.
+std::string ModelEmitter::frame_constants() const {
+  const FrameInput& f = *options_.frames;
+  const PreprocessorConfig& p = f.config;
+  std::ostringstream out;
+  out << "constexpr int64_t kViews = " << f.views << ";  // camera frames per step\n"
+      << "constexpr int64_t kFrameHeight = " << f.height << ";\nconstexpr int64_t kFrameWidth = " << f.width << ";\n";
+  const auto floats = [](const std::array<float, 3>& v) { return float_literal(v[0]) + ", " + float_literal(v[1]) + ", " + float_literal(v[2]); };
+  out << "// The image processor the model was converted with (preprocessor_config.json).\n"
+      << "PreprocessorConfig preprocessor_config() {\n  PreprocessorConfig c;\n"
+      << "  c.min_pixels = " << p.min_pixels << ";\n  c.max_pixels = " << p.max_pixels << ";\n"
+      << "  c.patch_size = " << p.patch_size << ";\n  c.merge_size = " << p.merge_size << ";\n  c.temporal_patch_size = " << p.temporal_patch_size << ";\n"
+      << "  c.image_mean = {" << floats(p.image_mean) << "};\n  c.image_std = {" << floats(p.image_std) << "};\n"
+      << "  c.rescale_factor = " << double_literal(p.rescale_factor) << ";\n"
+      << "  c.do_resize = " << (p.do_resize ? "true" : "false") << ";\n  c.do_rescale = " << (p.do_rescale ? "true" : "false")
+      << ";\n  c.do_normalize = " << (p.do_normalize ? "true" : "false") << ";\n  return c;\n}\n";
+  return out.str();
+}
+
+// policy.h's description of the frames input.
+std::string ModelEmitter::frame_macros() const {
+  const FrameInput& f = *options_.frames;
+  std::ostringstream out;
+  out << "#define POLICY_VIEWS " << f.views << "  /* camera frames per step: frames [views, height, width, 3] RGB uint8 */\n"
+      << "#define POLICY_FRAME_HEIGHT " << f.height << "\n#define POLICY_FRAME_WIDTH " << f.width << "\n";
   return out.str();
 }
 
@@ -660,11 +755,22 @@ std::string ModelEmitter::policy_header() const {
   h << "#define POLICY_IMAGE_TOKEN_ID " << attr_or("image_token_id", -1) << "  /* M-RoPE image placeholder id (-1: none) */\n";
   // The same default as complete_inputs (importer/model_loader.cpp), so both compute the same ids.
   h << "#define POLICY_SPATIAL_MERGE " << std::max<int64_t>(1, attr_or("spatial_merge_size", 2)) << "\n";
-  h << placeholder_macros() << "\n";
+  h << placeholder_macros();
+  if (!image_grids_of(g_).empty()) {
+    h << "#define POLICY_IMAGE_GRIDS {" << int_list(image_grids_of(g_)) << "}  /* image_grid_thw the vision tower was built for: (t, h, w) per image */\n";
+  }
+  if (pixel_values_ != kNoValue) h << frame_macros();
+  h << "\n";
   h << "/* One control step's inputs; S = seq_len. */\nstruct policy_inputs {\n  int64_t seq_len;\n";
   for (ValueId id : inputs_) {
     const Node& n = g_.node(id);
-    h << "  const " << c_type(n.type.dtype) << "* " << input_field_.at(id) << ";  /* " << type_to_string(n.type) << " */\n";
+    h << "  const " << c_type(n.type.dtype) << "* " << input_field_.at(id) << ";  /* " << type_to_string(n.type) << (id == pixel_values_ ? ", or NULL with frames" : "")
+      << " */\n";
+  }
+  if (pixel_values_ != kNoValue) {
+    const FrameInput& f = *options_.frames;
+    h << "  const uint8_t* frames;  /* u8[" << f.views << ", " << f.height << ", " << f.width << ", 3]: RGB camera frames, or NULL with pixel_values */\n"
+      << "  int64_t frame_height, frame_width;  /* the frames' size: POLICY_FRAME_HEIGHT, POLICY_FRAME_WIDTH */\n";
   }
   h << "};\n\n";
   h << "/* A step's outputs: pointers into the handle, valid until the next step or policy_close. */\nstruct policy_outputs {\n";
@@ -785,7 +891,18 @@ std::string ModelEmitter::tensor_tables() const {
     for (int64_t d : g_.node(id).type.dims) dims.push_back(d == kSeqDim ? "kSeqLenDim" : std::to_string(d));
     t << spec(attr_string(g_.node(id), "name"), id, dims);
   }
-  t << "};\nconstexpr TensorSpec kOutputs[] = {\n";
+  if (pixel_values_ != kNoValue) {
+    const FrameInput& f = *options_.frames;
+    t << "    {\"frames\", POLICY_U8, 4, {" << f.views << ", " << f.height << ", " << f.width << ", 3}},\n";
+  }
+  t << "};\n";
+  if (pixel_values_ != kNoValue) {  // frames and pixel_values: either one
+    const auto at = std::find(inputs_.begin(), inputs_.end(), pixel_values_) - inputs_.begin();
+    t << "constexpr int kAlternatives[] = {";
+    for (size_t i = 0; i < inputs_.size(); ++i) t << (static_cast<long>(i) == at ? std::to_string(inputs_.size()) : "-1") << ", ";
+    t << at << "};  // per input: the one that may be given instead (-1: none)\n";
+  }
+  t << "constexpr TensorSpec kOutputs[] = {\n";
   for (const auto& [name, id] : g_.outputs()) t << spec(name, id, output_dims(id));
   t << "};\n";
   return t.str();
@@ -805,6 +922,7 @@ std::string ModelEmitter::model_info() const {
     << "    .context_scratch_floats = context_scratch_floats,  // threaded kernels, for the pool made at open\n"
     << "    .decoded_floats = " << decoded_floats_ << ",  // quantized weights read as floats, decoded at open\n"
     << "    .inputs = kInputs,\n"
+    << (pixel_values_ != kNoValue ? "    .alternatives = kAlternatives,\n" : "")
     << "    .outputs = kOutputs,\n"
     << "};\n";
   return m.str();
@@ -815,11 +933,13 @@ std::string ModelEmitter::field_switches() const {
   std::ostringstream a;
   a << "const void* input_data(const policy_inputs& in, int index) {\n  switch (index) {\n";
   for (size_t i = 0; i < inputs_.size(); ++i) a << "    case " << i << ": return in." << input_field_.at(inputs_[i]) << ";\n";
+  if (pixel_values_ != kNoValue) a << "    case " << inputs_.size() << ": return in.frames;\n";
   a << "    default: return nullptr;\n  }\n}\n\n";
   a << "void set_input(policy_inputs& in, int index, const void* data) {\n  switch (index) {\n";
   for (size_t i = 0; i < inputs_.size(); ++i) {
     a << "    case " << i << ": in." << input_field_.at(inputs_[i]) << " = static_cast<const " << c_type(g_.node(inputs_[i]).type.dtype) << "*>(data); return;\n";
   }
+  if (pixel_values_ != kNoValue) a << "    case " << inputs_.size() << ": in.frames = static_cast<const uint8_t*>(data); return;\n";
   a << "    default: return;\n  }\n}\n\n";
   a << "const void* output_data(const policy_outputs& out, int index) {\n  switch (index) {\n";
   for (size_t i = 0; i < output_field_.size(); ++i) {
@@ -839,12 +959,16 @@ std::string ModelEmitter::model_source(const std::string& forward) {
        "// (runtime/halting.h). The C API around it is runtime/policy_api.cpp. Outputs are bit-identical to\n"
        "// `loopvla run` on the same model file.\n";
   m << "#include <algorithm>\n#include <cstring>\n#include <iterator>\n#include <memory>\n#include <vector>\n\n"
-       "#include \"policy.h\"\n#include \"runtime/kernels.h\"\n#include \"runtime/policy_model.h\"\n\n";
+       "#include \"policy.h\"\n#include \"runtime/kernels.h\"\n#include \"runtime/policy_model.h\"\n";
+  if (pixel_values_ != kNoValue) m << "#include \"runtime/preprocess/image_preprocess.h\"\n";
+  if (uses_vision_) m << "#include \"runtime/vision_kernels.h\"\n";
+  m << "\n";
   m << "namespace loopvla::policy {\nnamespace {\n\nnamespace k = kernels;\n"
        "[[maybe_unused]] constexpr k::Mode kFast = k::Mode::kFast;  // generated code never runs the reference kernels\n\n";
   m << "constexpr int64_t kMaxSeq = " << options_.max_seq_len << ";  // S bound\n";
   m << "constexpr int64_t kIterations = " << loop_bound() << ";  // N: the loop's bound\n";
   m << dims_.declarations() << "\n";
+  if (pixel_values_ != kNoValue) m << frame_constants() << "\n";
   m << constants_.str() << "\n";
   m << tensor_tables() << "\n";
   m << weights_struct() << "\n";
@@ -857,9 +981,19 @@ std::string ModelEmitter::model_source(const std::string& forward) {
   m << context_scratch_function() << "\n";
   m << "// An open model: the runtime's buffers and thread pool (policy_handle) and this model's weights in\n"
        "// the mapped file.\n"
-       "struct Model final : policy_handle {\n"
-       "  Model(const char* weights_path, int threads) : policy_handle(weights_path, threads, kModel) { bind_weights(file.payload(), decoded.data(), w); }\n"
-       "  Weights w;\n};\n\n";
+       "struct Model final : policy_handle {\n";
+  if (pixel_values_ == kNoValue) {
+    m << "  Model(const char* weights_path, int threads) : policy_handle(weights_path, threads, kModel) { bind_weights(file.payload(), decoded.data(), w); }\n"
+         "  Weights w;\n};\n\n";
+  } else {
+    m << "  Model(const char* weights_path, int threads)\n"
+         "      : policy_handle(weights_path, threads, kModel), preprocess(preprocessor_config(), kFrameHeight, kFrameWidth),\n"
+         "        pixels(static_cast<size_t>(kViews * preprocess.rows() * preprocess.row_size())) {\n"
+         "    bind_weights(file.payload(), decoded.data(), w);\n  }\n"
+         "  Weights w;\n"
+         "  FramePreprocessor preprocess;  // one view at a time: filters and buffers made here, so a step allocates nothing\n"
+         "  std::vector<float> pixels;     // the views' pixel_values, in the order of the tower's grids\n};\n\n";
+  }
   m << "}  // namespace\n\n";
   m << model_info() << "\n";
   m << "std::unique_ptr<policy_handle> open_model(const char* weights_path, int threads) { return std::make_unique<Model>(weights_path, threads); }\n\n";

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <string>
 
+#include "codegen/codegen.h"
 #include "codegen/weights_layout.h"
 #include "graph/ir.h"
 
@@ -21,6 +22,7 @@ struct ModelSources {
 struct EmitOptions {
   int64_t max_seq_len = 0;  // S bound of the generated code (the arena is planned for it)
   std::string source;       // what the model was generated from, for the header comment
+  std::optional<FrameInput> frames;  // camera frames preprocessed in the runtime, feeding pixel_values
 };
 
 ModelSources emit_model(const Graph& graph, const WeightsLayout& layout, const std::map<ValueId, ConstantUse>& uses,

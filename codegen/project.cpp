@@ -10,6 +10,7 @@
 #include "codegen/embedded_runtime.h"
 #include "codegen/emit_model.h"
 #include "codegen/weights_layout.h"
+#include "passes/passes.h"
 #include "runtime/error.h"
 #include "runtime/io/atomic_file.h"
 
@@ -35,7 +36,7 @@ std::string cmake_lists() {
     << "include(runtime/sources.cmake)\n"
     << "list(TRANSFORM LOOPVLA_RUNTIME_ISA_KERNELS PREPEND runtime/)\n"
     << "list(TRANSFORM LOOPVLA_RUNTIME_PORTABLE_KERNELS PREPEND runtime/)\n"
-    << "foreach(list POLICY_SOURCES MODEL_API_SOURCES HOST_SOURCES IO_SOURCES PROGRAM_SOURCES)\n"
+    << "foreach(list POLICY_SOURCES MODEL_API_SOURCES PREPROCESS_SOURCES HOST_SOURCES IO_SOURCES PROGRAM_SOURCES)\n"
     << "  list(TRANSFORM LOOPVLA_RUNTIME_${list} PREPEND runtime/)\n"
     << "endforeach()\n"
     << "# Every ISA path is compiled in (each file for its instruction sets); the policy picks one at\n"
@@ -43,7 +44,7 @@ std::string cmake_lists() {
     << "loopvla_kernel_options(\"${kernel_options}\" \"${fast_kernel_options}\")\n\n"
     << "# libpolicy.a: the model, the C API and the runtime kernels, nothing else.\n"
     << "add_library(policy_library STATIC model.cpp ${LOOPVLA_RUNTIME_ISA_KERNELS} ${LOOPVLA_RUNTIME_PORTABLE_KERNELS}\n"
-    << "  ${LOOPVLA_RUNTIME_POLICY_SOURCES} ${LOOPVLA_RUNTIME_MODEL_API_SOURCES})\n"
+    << "  ${LOOPVLA_RUNTIME_POLICY_SOURCES} ${LOOPVLA_RUNTIME_MODEL_API_SOURCES} ${LOOPVLA_RUNTIME_PREPROCESS_SOURCES})\n"
     << "set_target_properties(policy_library PROPERTIES OUTPUT_NAME policy)\n"
     << "target_include_directories(policy_library PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})\n"
     << "target_compile_options(policy_library PRIVATE ${warnings})\n\n"
@@ -102,7 +103,7 @@ std::string policy_command(const std::string& program, const std::string& inputs
   return command + " > " + shell_quote(log) + " 2>&1";
 }
 
-CodegenReport generate_project(const Graph& graph, const std::string& dir, const CodegenOptions& options) {
+CodegenReport generate_project(Graph& graph, const std::string& dir, const CodegenOptions& options) {
   CodegenReport report;
   report.max_seq_len = options.max_seq_len > 0 ? options.max_seq_len : std::min(graph.seq_bound(), kDefaultMaxSeqLen);
   if (report.max_seq_len > graph.seq_bound()) {
@@ -111,9 +112,11 @@ CodegenReport generate_project(const Graph& graph, const std::string& dir, const
   if (fs::exists(dir) && !fs::is_empty(dir) && !is_generated_project(dir)) {
     throw InputError(dir + " exists and is not a generated project; refusing to replace it");
   }
+  if (options.frames) check_frame_input(graph, *options.frames);
+  fold_vision_constants(graph);  // the grids are fixed: position table and rotary angles become constants
   const auto uses = constant_uses(graph);
   const WeightsLayout layout = layout_weights(graph, uses);
-  const ModelSources sources = emit_model(graph, layout, uses, {report.max_seq_len, options.source});
+  const ModelSources sources = emit_model(graph, layout, uses, {report.max_seq_len, options.source, options.frames});
 
   const fs::path target = fs::absolute(dir);
   const fs::path partial = target.string() + ".partial-" + std::to_string(getpid());
@@ -122,6 +125,9 @@ CodegenReport generate_project(const Graph& graph, const std::string& dir, const
     write_file(partial / "model.cpp", sources.model_cpp);
     write_file(partial / "policy.h", sources.policy_h);
     write_file(partial / "CMakeLists.txt", cmake_lists());
+    // The image processor's parameters the runtime was generated with: `verify` preprocesses the
+    // same frames with them for the interpreter side.
+    if (options.frames) write_file(partial / "preprocessor_config.json", options.frames->config_json);
     for (const EmbeddedFile& f : embedded_runtime_files()) write_file(partial / f.path, f.contents);
     write_packed_weights(graph, layout, (partial / "weights.bin").string());
   } catch (...) {
@@ -131,7 +137,7 @@ CodegenReport generate_project(const Graph& graph, const std::string& dir, const
   fs::remove_all(target);
   fs::rename(partial, target);
   report.weights_bytes = static_cast<int64_t>(fs::file_size(target / "weights.bin"));
-  report.files = 4 + embedded_runtime_files().size();
+  report.files = 4 + embedded_runtime_files().size() + (options.frames ? 1 : 0);
   return report;
 }
 

@@ -47,7 +47,8 @@ enum class OpKind : uint8_t {
   // The Qwen3-VL vision tower (grids: flattened (t, h, w) per image, in patches; merge: spatial merge)
   kVisionPosEmbed,    // (table[N,D]) {grids, merge} -> [patches,D]: the learned sqrt(N) x sqrt(N) grid bilinearly
                       //   resampled (align corners) to each image, in merge-block order, repeated over t
-  kVisionRope,        // (x[patches,heads,hd]) {grids, merge, theta} -> 2-D rotate-half RoPE: (row, col) angles
+  kVisionRope,        // (x[patches,heads,hd] [, cos, sin [patches,hd/2]]) {grids, merge, theta} -> 2-D rotate-half
+                      //   RoPE: (row, col) angles; cos/sin: those angles folded into constants (codegen)
   kSegmentAttention,  // (q[R,H,D], k[R,H,D], v[R,H,D]) {scale, segments} -> [R,H,D]: bidirectional attention
                       //   within each run of `segments` rows (one frame of one image), none across
   kStack,             // (x0, x1, ...) same types -> [n, ...x0]

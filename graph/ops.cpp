@@ -92,7 +92,7 @@ constexpr std::array<OpInfo, static_cast<size_t>(OpKind::kCount)> kOps = {{
     plain(K::kAddRmsNorm, "add_rms_norm", 3, 3, kEps),
     plain(K::kFusedNorm, "fused_norm", 1, 1),
     plain(K::kVisionPosEmbed, "vision_pos_embed", 1, 1, kVisionPosEmbed),
-    plain(K::kVisionRope, "vision_rope", 1, 1, kVisionRope),
+    plain(K::kVisionRope, "vision_rope", 1, 3, kVisionRope),
     {.kind = K::kSegmentAttention, .name = "segment_attention", .min_operands = 3, .max_operands = 3, .attrs = kSegmentAttention, .flops = FlopRule::kSegmentAttention},
     plain(K::kStack, "stack", 1, kAny),
     structure(K::kLoop, "loop", 1, kAny, kLoop),

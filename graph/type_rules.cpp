@@ -256,6 +256,13 @@ Type infer_vision_op(const Graph& g, const Node& node) {
     fail(node, "input " + type_to_string(x) + " must be [" + std::to_string(patches) + ", heads, head_dim] with head_dim a multiple of 4");
   }
   attr_float(node, "theta");
+  if (node.operands.size() == 2) fail(node, "takes x alone or x, cos and sin");
+  for (size_t i = 1; i < node.operands.size(); ++i) {
+    const Type& table = operand_type(g, node, i);
+    if (table != Type{DType::kF32, {patches, x.dims[2] / 2}}) {
+      fail(node, "cos and sin must be f32 [" + std::to_string(patches) + ", " + std::to_string(x.dims[2] / 2) + "], not " + type_to_string(table));
+    }
+  }
   return x;
 }
 

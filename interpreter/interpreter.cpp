@@ -365,6 +365,10 @@ class Execution {
       }
       case OpKind::kVisionRope: {
         HostTensor& y = fresh(id);
+        if (n.operands.size() == 3) {  // the angles folded into cos / sin constants
+          kernels::vision_rope_apply(floats(n.operands[0]), y.shape[0], y.shape[1], y.shape[2], floats(n.operands[1]), floats(n.operands[2]), y.f32.data());
+          return;
+        }
         kernels::vision_rope(floats(n.operands[0]), y.shape[1], y.shape[2], attr_ints(n, "grids"), attr_int(n, "merge"), attr_float(n, "theta"), y.f32.data());
         return;
       }

@@ -5,6 +5,9 @@
 //  - Loop-index encodings: PE(1..N) as a table [N, dim] read by select_row with the loop index.
 // Tables are filled by the same kernels that computed the values, so results are bit-identical.
 #include <algorithm>
+#include <cmath>
+#include <set>
+#include <stdexcept>
 #include <memory>
 
 #include "graph/constants.h"
@@ -12,6 +15,7 @@
 #include "interpreter/kernel_params.h"
 #include "passes/passes.h"
 #include "runtime/kernels.h"
+#include "runtime/vision_kernels.h"
 
 namespace loopvla {
 namespace {
@@ -34,7 +38,62 @@ std::string table_key(const Node& rope, int64_t head_dim) {
   return key;
 }
 
+// Rows of a vision op's output: the patches of its grids.
+int64_t grid_patches(const std::vector<int64_t>& grids) {
+  int64_t patches = 0;
+  for (size_t i = 0; i + 2 < grids.size(); i += 3) patches += grids[i] * grids[i + 1] * grids[i + 2];
+  return patches;
+}
+
+// The pos_embed table resampled to the grids, as a constant.
+ValueId folded_pos_embed(Graph& g, const Node& n) {
+  const Node& table = g.node(n.operands[0]);
+  if (table.kind != OpKind::kWeight) throw std::logic_error(n.name + ": the position table is not a constant");
+  const std::vector<float> values = weight_floats(*g.find_weight(attr_string(table, "name")));
+  const int64_t dim = table.type.dims[1];
+  const auto side = static_cast<int64_t>(std::llround(std::sqrt(static_cast<double>(table.type.dims[0]))));
+  const std::vector<int64_t>& grids = attr_ints(n, "grids");
+  auto out = std::make_shared<std::vector<float>>(static_cast<size_t>(grid_patches(grids) * dim));
+  kernels::vision_pos_embed(values.data(), side, dim, grids, attr_int(n, "merge"), out->data());
+  return add_constant(g, "constants." + n.name, DType::kF32, {grid_patches(grids), dim}, out);
+}
+
 }  // namespace
+
+void fold_vision_constants(Graph& g) {
+  std::vector<ValueId> work;
+  for_each_node(g, [&](ValueId id) { work.push_back(id); });
+  std::map<std::string, std::pair<ValueId, ValueId>> rope_tables;
+  std::set<ValueId> folded;
+  for (ValueId id : work) {
+    // g.node(id) is read before add_constant grows the node arena, never held across it.
+    if (g.node(id).kind == OpKind::kVisionPosEmbed) {
+      replace_all_uses(g, id, folded_pos_embed(g, g.node(id)));
+      folded.insert(id);
+    } else if (g.node(id).kind == OpKind::kVisionRope && g.node(id).operands.size() == 1) {
+      const Attributes attrs = g.node(id).attrs;
+      const int64_t head_dim = g.node(id).type.dims[2], patches = g.node(id).type.dims[0];
+      Node n;  // the attributes alone, for attr_* lookups
+      n.attrs = attrs;
+      n.name = g.node(id).name;
+      const std::vector<int64_t> grids = attr_ints(n, "grids");
+      std::string key = "d" + std::to_string(head_dim) + ".m" + std::to_string(attr_int(n, "merge")) + ".t" + std::to_string(attr_float(n, "theta"));
+      for (int64_t v : grids) key += "." + std::to_string(v);
+      if (!rope_tables.count(key)) {
+        auto cos_t = std::make_shared<std::vector<float>>(static_cast<size_t>(patches * head_dim / 2));
+        auto sin_t = std::make_shared<std::vector<float>>(cos_t->size());
+        kernels::vision_rope_tables(head_dim, grids, attr_int(n, "merge"), attr_float(n, "theta"), cos_t->data(), sin_t->data());
+        const std::string base = "constants.vision.rope" + std::to_string(rope_tables.size());
+        rope_tables[key] = {add_constant(g, base + ".cos", DType::kF32, {patches, head_dim / 2}, cos_t),
+                            add_constant(g, base + ".sin", DType::kF32, {patches, head_dim / 2}, sin_t)};
+      }
+      g.node(id).operands.push_back(rope_tables[key].first);
+      g.node(id).operands.push_back(rope_tables[key].second);
+    }
+  }
+  if (folded.empty()) return;
+  for_each_block(g, [&](std::vector<ValueId>& block) { std::erase_if(block, [&](ValueId id) { return folded.count(id) > 0; }); });
+}
 
 void fold_constants(Graph& g) {
   const int64_t rows = std::min(g.seq_bound(), kMaxTablePositions);

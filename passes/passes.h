@@ -42,6 +42,11 @@ void fuse_add_rms_norm(Graph& graph);
 void fold_norm_gamma(Graph& graph);
 // RoPE cos/sin tables and loop-index encodings become constant tables (bit-identical results).
 void fold_constants(Graph& graph);
+// The vision tower's grid-only values as constants (its grids are fixed in the graph): each
+// vision_pos_embed becomes its resampled table [patches, D], each vision_rope reads cos / sin
+// tables [patches, head_dim/2] (one pair per distinct grids, theta and head_dim). Computed by the
+// kernels the ops run, so results are bit-identical. Codegen runs it; the interpreter runs both forms.
+void fold_vision_constants(Graph& graph);
 // Identical nodes (kind, operands, attributes, type) in one block computed once.
 void eliminate_common_subexpressions(Graph& graph);
 

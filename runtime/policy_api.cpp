@@ -47,7 +47,10 @@ int check_inputs(policy_handle& h, const policy_inputs& in) {
                   static_cast<long long>(kModel.max_seq_len));
   }
   for (size_t i = 0; i < kModel.inputs.size(); ++i) {
-    if (input_data(in, static_cast<int>(i)) == nullptr) return h.fail("input '%s' is not set", kModel.inputs[i].name);
+    if (input_data(in, static_cast<int>(i)) != nullptr) continue;
+    const int other = i < kModel.alternatives.size() ? kModel.alternatives[i] : -1;
+    if (other < 0) return h.fail("input '%s' is not set", kModel.inputs[i].name);
+    if (input_data(in, other) == nullptr) return h.fail("neither input '%s' nor '%s' is set", kModel.inputs[i].name, kModel.inputs[static_cast<size_t>(other)].name);
   }
   return 0;
 }
@@ -183,6 +186,11 @@ int policy_set_input(policy_inputs* in, int index, const void* data) {
   if (in == nullptr || index < 0 || index >= policy_input_count()) return 1;
   loopvla::policy::set_input(*in, index, data);
   return 0;
+}
+
+int policy_input_alternative(int index) {
+  if (index < 0 || static_cast<size_t>(index) >= kModel.alternatives.size()) return -1;
+  return kModel.alternatives[static_cast<size_t>(index)];
 }
 
 int policy_output_count(void) { return static_cast<int>(kModel.outputs.size()); }

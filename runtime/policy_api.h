@@ -46,7 +46,7 @@ int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, si
 policy_recipe policy_default_recipe(void);
 
 /* Inputs and outputs by index, for generic tools (the policy program). */
-typedef enum policy_dtype { POLICY_F32 = 0, POLICY_I64 = 1 } policy_dtype;
+typedef enum policy_dtype { POLICY_F32 = 0, POLICY_I64 = 1, POLICY_U8 = 2 } policy_dtype;
 #define POLICY_MAX_RANK 8
 typedef struct policy_tensor {
   const char* name;
@@ -58,6 +58,8 @@ typedef struct policy_tensor {
 int policy_input_count(void);
 policy_tensor policy_input_spec(int index); /* name NULL: no such input */
 int policy_set_input(policy_inputs* inputs, int index, const void* data);
+/* The input that may be given instead of input `index` (camera frames or pixel_values), or -1. */
+int policy_input_alternative(int index);
 int policy_output_count(void);
 policy_tensor policy_output(const policy_outputs* outputs, int index); /* name NULL: no such output */
 

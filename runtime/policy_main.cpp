@@ -11,6 +11,8 @@
 // not depend on it.
 // position_ids, when the model takes them and the file lacks them, are computed as `loopvla run`
 // does (0..S-1, or M-RoPE ids from the image placeholders and image_grid_thw).
+// A vision model takes camera frames `frames` (U8 [views, height, width, 3], RGB) preprocessed
+// by the runtime, or `pixel_values` (F32) computed elsewhere.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -93,8 +95,16 @@ std::string default_weights(const char* argv0) {
   throw InputError("no weights.bin beside " + exe.string() + " or one folder up; give --weights");
 }
 
-// position_ids as `loopvla run` computes them, when the model takes them and the file lacks them.
+// position_ids as `loopvla run` computes them, when the model takes them and the file lacks them
+// (with the tower's own grids when the file has no image_grid_thw).
 void complete_positions(std::map<std::string, HostTensor>& inputs) {
+#ifdef POLICY_IMAGE_GRIDS
+  if (!inputs.count("image_grid_thw")) {
+    std::vector<int64_t> grids = POLICY_IMAGE_GRIDS;
+    const auto images = static_cast<int64_t>(grids.size() / 3);
+    inputs["image_grid_thw"] = HostTensor::ints({images, 3}, std::move(grids));
+  }
+#endif
   for (int i = 0; i < policy_input_count(); ++i) {
     const policy_tensor spec = policy_input_spec(i);
     if (std::string(spec.name) != "position_ids" || inputs.count("position_ids")) continue;
@@ -103,28 +113,63 @@ void complete_positions(std::map<std::string, HostTensor>& inputs) {
   }
 }
 
+std::string expected_shape(const policy_tensor& spec) {
+  std::string text;
+  for (int d = 0; d < spec.rank; ++d) text += (d ? ", " : "") + (spec.shape[d] == -1 ? std::string("S") : std::to_string(spec.shape[d]));
+  return "[" + text + "]";
+}
+
+// A U8 input (camera frames) as bytes: the file's integers, each within 0..255. The tensor
+// reader widens every integer dtype, so U8 files and integer files holding 0..255 both work.
+const uint8_t* as_bytes(const policy_tensor& spec, const HostTensor& t, std::vector<uint8_t>& storage) {
+  storage.resize(t.i64.size());
+  for (size_t i = 0; i < t.i64.size(); ++i) {
+    if (t.i64[i] < 0 || t.i64[i] > 255) throw InputError(std::string("input '") + spec.name + "' value " + std::to_string(t.i64[i]) + " at element " + std::to_string(i) + " is outside 0..255");
+    storage[i] = static_cast<uint8_t>(t.i64[i]);
+  }
+  return storage.data();
+}
+
 // Points the step's inputs at the file's tensors, checking dtype, rank, dims and one S for all.
-policy_inputs bind_inputs(const std::map<std::string, HostTensor>& inputs) {
+// An input with an alternative (frames or pixel_values) may be absent when the other is there.
+policy_inputs bind_inputs(const std::map<std::string, HostTensor>& inputs, std::vector<uint8_t>& bytes) {
   policy_inputs in{};
   in.seq_len = 0;
   for (int i = 0; i < policy_input_count(); ++i) {
     const policy_tensor spec = policy_input_spec(i);
     const auto it = inputs.find(spec.name);
-    if (it == inputs.end()) throw InputError(std::string("input '") + spec.name + "' is required");
+    const int other = policy_input_alternative(i);
+    if (it == inputs.end() && other >= 0 && inputs.count(policy_input_spec(other).name)) continue;
+    if (it == inputs.end()) {
+      throw InputError(std::string("input '") + spec.name + "' is required" + (other >= 0 ? std::string(" (or '") + policy_input_spec(other).name + "')" : ""));
+    }
+    if (other >= 0 && i > other && inputs.count(policy_input_spec(other).name)) {
+      throw InputError(std::string("give '") + spec.name + "' or '" + policy_input_spec(other).name + "', not both");
+    }
     const HostTensor& t = it->second;
-    const bool ints = spec.dtype == POLICY_I64;
+    const bool ints = spec.dtype != POLICY_F32;
     if ((t.dtype == loopvla::DType::kI64) != ints) throw InputError(std::string("input '") + spec.name + "' must be " + (ints ? "integer" : "float"));
-    if (static_cast<int>(t.shape.size()) != spec.rank) throw InputError(std::string("input '") + spec.name + "' has shape " + loopvla::shape_string(t.shape));
-    for (int d = 0; d < spec.rank; ++d) {
+    bool sizes = static_cast<int>(t.shape.size()) == spec.rank;
+    for (int d = 0; sizes && d < spec.rank; ++d) {
       if (spec.shape[d] == -1) {
         if (in.seq_len == 0) in.seq_len = t.shape[d];
         if (t.shape[d] != in.seq_len) throw InputError(std::string("input '") + spec.name + "' disagrees with another input on the sequence length");
-      } else if (t.shape[d] != spec.shape[d]) {
-        throw InputError(std::string("input '") + spec.name + "' has shape " + loopvla::shape_string(t.shape));
+      } else {
+        sizes = t.shape[d] == spec.shape[d];
       }
     }
-    policy_set_input(&in, i, ints ? static_cast<const void*>(t.i64.data()) : static_cast<const void*>(t.f32.data()));
+    if (!sizes) throw InputError(std::string("input '") + spec.name + "' has shape " + loopvla::shape_string(t.shape) + ", the runtime takes " + expected_shape(spec));
+    const void* data = spec.dtype == POLICY_U8 ? static_cast<const void*>(as_bytes(spec, t, bytes))
+                       : ints                   ? static_cast<const void*>(t.i64.data())
+                                                : static_cast<const void*>(t.f32.data());
+    policy_set_input(&in, i, data);
   }
+#ifdef POLICY_VIEWS
+  if (inputs.count("frames")) {
+    in.frame_height = POLICY_FRAME_HEIGHT;  // the shape was checked against the spec above
+    in.frame_width = POLICY_FRAME_WIDTH;
+  }
+#endif
   return in;
 }
 
@@ -172,7 +217,8 @@ int run(int argc, char** argv) {
   if (!args.recipe.empty() && policy_parse_recipe(args.recipe.c_str(), &recipe, error, sizeof error) != 0) throw InputError(error);
   auto inputs = loopvla::read_tensor_file(args.inputs);
   complete_positions(inputs);
-  const policy_inputs in = bind_inputs(inputs);
+  std::vector<uint8_t> frame_bytes;
+  const policy_inputs in = bind_inputs(inputs, frame_bytes);
   const std::string weights = args.weights.empty() ? default_weights(argv[0]) : args.weights;
   const auto open_start = std::chrono::steady_clock::now();
   policy_handle* handle = policy_open(weights.c_str(), args.threads, error, sizeof error);

@@ -47,6 +47,9 @@ struct ModelInfo {
   int64_t (*context_scratch_floats)(int threads) = nullptr;
   int64_t decoded_floats = 0;  // quantized weights read as floats, decoded at open
   std::span<const TensorSpec> inputs;
+  // Per input, the index of one that may be set instead of it (a vision model's frames and
+  // pixel_values), or -1; empty: every input is required.
+  std::span<const int> alternatives;
   std::span<const TensorSpec> outputs;
 };
 

@@ -31,7 +31,8 @@ set(LOOPVLA_ISA_OPTIONS_avx512bf16 ${LOOPVLA_ISA_OPTIONS_avx512} -mavx512bf16 -m
 # each path's instruction sets on its file, `extra` (LOOPVLA_FAST_KERNEL_OPTIONS) on the paths.
 # Used by runtime/CMakeLists.txt and by every generated project, so both compile the same bits.
 function(loopvla_kernel_options base extra)
-  set_source_files_properties(${LOOPVLA_RUNTIME_PORTABLE_KERNELS} PROPERTIES COMPILE_OPTIONS "${base}")
+  # The preprocessing computes pixel_values, which the interpreter and the runtime must agree on too.
+  set_source_files_properties(${LOOPVLA_RUNTIME_PORTABLE_KERNELS} ${LOOPVLA_RUNTIME_PREPROCESS_SOURCES} PROPERTIES COMPILE_OPTIONS "${base}")
   set(x86 OFF)
   if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
     set(x86 ON)
@@ -48,7 +49,7 @@ function(loopvla_kernel_options base extra)
     set_source_files_properties(${file} PROPERTIES COMPILE_OPTIONS "${options}")
   endforeach()
 endfunction()
-# libpolicy.a beyond the kernels: what policy_step needs at run time.
+# libpolicy.a beyond the kernels: what policy_step needs at run time (and, below, the preprocessing).
 set(LOOPVLA_RUNTIME_POLICY_SOURCES
   halting.cpp
   mapped_file.cpp

@@ -34,6 +34,12 @@ void vision_pos_embed(const float* table, int64_t side, int64_t dim, std::span<c
 // head_dim/4 + i by col * f_i, f_i = theta^(-4i/head_dim) (angles in f32 as transformers).
 void vision_rope(const float* x, int64_t heads, int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* out);
 
+// vision_rope in two halves, so the angles can be folded into constants when the grids are known
+// (codegen): cos and sin [patches, head_dim/2] of every patch's angles, then the rotation that
+// reads them. vision_rope is exactly these two calls.
+void vision_rope_tables(int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* cos, float* sin);
+void vision_rope_apply(const float* x, int64_t patches, int64_t heads, int64_t head_dim, const float* cos, const float* sin, float* out);
+
 // Bidirectional attention within consecutive runs of `segments` rows of q, k, v [R, heads, dim]
 // (the decoder's attention kernel with no mask, once per segment). Scratch: the context's, sized
 // by attention_context_scratch_floats(longest segment, dim, threads).

@@ -27,6 +27,36 @@ struct TempDir {
   }
 };
 
+// inputs["frames"] (integers [views, H, W, 3]) -> pixel_values and image_grid_thw, as the
+// generated runtime's preprocessing computes them.
+void preprocess_frames(std::map<std::string, HostTensor>& inputs, const PreprocessorConfig* config, const std::string& model) {
+  const auto it = inputs.find("frames");
+  if (it == inputs.end() || inputs.count("pixel_values")) return;
+  if (config == nullptr) {
+    throw InputError("the inputs hold camera frames; running them on " + model +
+                     " needs the image processor's parameters (a generated runtime with preprocessor_config.json on the other side, or --assets DIR)");
+  }
+  const HostTensor& f = it->second;
+  if (f.dtype != DType::kI64 || f.shape.size() != 4 || f.shape[3] != 3) throw InputError("input 'frames' must be integers [views, height, width, 3] (RGB), not " + shape_string(f.shape));
+  std::vector<RgbImage> images(static_cast<size_t>(f.shape[0]));
+  const size_t frame = static_cast<size_t>(f.shape[1] * f.shape[2] * 3);
+  for (size_t v = 0; v < images.size(); ++v) {
+    images[v].height = f.shape[1];
+    images[v].width = f.shape[2];
+    images[v].pixels.resize(frame);
+    for (size_t i = 0; i < frame; ++i) {
+      const int64_t level = f.i64[v * frame + i];
+      if (level < 0 || level > 255) throw InputError("input 'frames' value " + std::to_string(level) + " at element " + std::to_string(v * frame + i) + " is outside 0..255");
+      images[v].pixels[i] = static_cast<uint8_t>(level);
+    }
+  }
+  PreprocessedImages p = preprocess_images(*config, images);
+  const int64_t rows = p.rows(), views = f.shape[0];
+  inputs["pixel_values"] = HostTensor::floats({rows, p.row_size}, std::move(p.pixel_values));
+  if (!inputs.count("image_grid_thw")) inputs["image_grid_thw"] = HostTensor::ints({views, 3}, std::move(p.grid_thw));
+  inputs.erase("frames");
+}
+
 }  // namespace
 
 Stage::Stage(const std::string& path) : path_(path) {
@@ -38,8 +68,9 @@ Stage::Stage(const std::string& path) : path_(path) {
   graph_.emplace(load_graph(path));
 }
 
-Interpreter::Traced Stage::run(std::map<std::string, HostTensor> inputs, const RunOptions& options) const {
+Interpreter::Traced Stage::run(std::map<std::string, HostTensor> inputs, const RunOptions& options, const PreprocessorConfig* preprocessor) const {
   if (graph_) {
+    preprocess_frames(inputs, preprocessor, path_);
     complete_inputs(*graph_, inputs);
     return Interpreter(*graph_, options.threads).run_traced(inputs, options);
   }

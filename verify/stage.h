@@ -8,6 +8,7 @@
 
 #include "graph/ir.h"
 #include "interpreter/interpreter.h"
+#include "runtime/preprocess/image_preprocess.h"
 
 namespace loopvla {
 
@@ -21,8 +22,10 @@ class Stage {
   bool is_runtime() const { return !program_.empty(); }
 
   // Runs one step. Inputs are completed the way each side completes them (position ids). A
-  // runtime has no marked values: with mark_all its outputs are the plain outputs.
-  Interpreter::Traced run(std::map<std::string, HostTensor> inputs, const RunOptions& options) const;
+  // runtime has no marked values: with mark_all its outputs are the plain outputs. Camera
+  // `frames` in the inputs go to a runtime as they are and to a model through `preprocessor`
+  // (InputError when it is null).
+  Interpreter::Traced run(std::map<std::string, HostTensor> inputs, const RunOptions& options, const PreprocessorConfig* preprocessor = nullptr) const;
 
  private:
   std::string path_;

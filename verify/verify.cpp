@@ -104,8 +104,9 @@ class Verification {
     options.recipe = o_.recipe;
     options.threads = o_.threads;
     if (o_.mark_all && (a.is_runtime() || b.is_runtime())) text_ << "note: a generated runtime has no per-layer marks; --mark all compares outputs only\n";
-    const auto ra = a.run(inputs, options);
-    const auto rb = b.run(inputs, options);
+    const PreprocessorConfig* frames = o_.preprocessor ? &*o_.preprocessor : nullptr;
+    const auto ra = a.run(inputs, options, frames);
+    const auto rb = b.run(inputs, options, frames);
     report_["a"] = path_a;
     report_["b"] = path_b;
     report_["tolerance"] = {{"atol", o_.tolerance.atol}, {"rtol", o_.tolerance.rtol}, {"check_stat", o_.tolerance.check_stat}};

@@ -4,10 +4,12 @@
 // order with the first divergence named.
 #pragma once
 
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
+#include "runtime/preprocess/image_preprocess.h"
 #include "verify/compare.h"
 
 namespace loopvla {
@@ -24,6 +26,10 @@ struct VerifyOptions {
   std::string recipe;          // overrides both models' halting recipe
   std::string plot_dir;        // PNG charts
   int threads = 0;             // the kernels' thread count on each side, interpreter or generated runtime (0: the default); results do not depend on it
+  // Inputs holding camera frames (`frames` [views, H, W, 3], 0..255): a model side gets them as
+  // pixel_values and image_grid_thw through this image processor; a generated runtime gets the
+  // frames and preprocesses them itself.
+  std::optional<PreprocessorConfig> preprocessor;
 };
 
 struct VerifyResult {

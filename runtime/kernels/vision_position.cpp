@@ -62,31 +62,45 @@ void vision_pos_embed(const float* table, int64_t side, int64_t dim, std::span<c
   }
 }
 
-void vision_rope(const float* x, int64_t heads, int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* out) {
+void vision_rope_tables(int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* cos, float* sin) {
   const int64_t half = head_dim / 2, quarter = head_dim / 4;
   std::vector<float> inv(static_cast<size_t>(quarter));
   for (int64_t i = 0; i < quarter; ++i) {
     inv[static_cast<size_t>(i)] = static_cast<float>(1.0 / std::pow(theta, static_cast<double>(2 * i) / static_cast<double>(half)));
   }
-  std::vector<float> cos(static_cast<size_t>(half)), sin(static_cast<size_t>(half));
   const std::vector<PatchCoord> coords = vision_patch_coords(grids, merge);
   for (size_t p = 0; p < coords.size(); ++p) {
     for (int64_t i = 0; i < half; ++i) {
       const int64_t pos = i < quarter ? coords[p].row : coords[p].col;
       const float angle = static_cast<float>(pos) * inv[static_cast<size_t>(i % quarter)];
-      cos[static_cast<size_t>(i)] = static_cast<float>(std::cos(static_cast<double>(angle)));
-      sin[static_cast<size_t>(i)] = static_cast<float>(std::sin(static_cast<double>(angle)));
+      cos[static_cast<int64_t>(p) * half + i] = static_cast<float>(std::cos(static_cast<double>(angle)));
+      sin[static_cast<int64_t>(p) * half + i] = static_cast<float>(std::sin(static_cast<double>(angle)));
     }
+  }
+}
+
+void vision_rope_apply(const float* x, int64_t patches, int64_t heads, int64_t head_dim, const float* cos, const float* sin, float* out) {
+  const int64_t half = head_dim / 2;
+  for (int64_t p = 0; p < patches; ++p) {
+    const float* c = cos + p * half;
+    const float* s = sin + p * half;
     for (int64_t hd = 0; hd < heads; ++hd) {
-      const float* a = x + (static_cast<int64_t>(p) * heads + hd) * head_dim;
-      float* y = out + (static_cast<int64_t>(p) * heads + hd) * head_dim;
+      const float* a = x + (p * heads + hd) * head_dim;
+      float* y = out + (p * heads + hd) * head_dim;
       for (int64_t i = 0; i < half; ++i) {
-        const float c = cos[static_cast<size_t>(i)], s = sin[static_cast<size_t>(i)];
-        y[i] = a[i] * c - a[i + half] * s;
-        y[i + half] = a[i + half] * c + a[i] * s;
+        y[i] = a[i] * c[i] - a[i + half] * s[i];
+        y[i + half] = a[i + half] * c[i] + a[i] * s[i];
       }
     }
   }
+}
+
+void vision_rope(const float* x, int64_t heads, int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* out) {
+  int64_t patches = 0;
+  for (size_t g = 0; g + 2 < grids.size(); g += 3) patches += grids[g] * grids[g + 1] * grids[g + 2];
+  std::vector<float> cos(static_cast<size_t>(patches * head_dim / 2)), sin(cos.size());
+  vision_rope_tables(head_dim, grids, merge, theta, cos.data(), sin.data());
+  vision_rope_apply(x, patches, heads, head_dim, cos.data(), sin.data(), out);
 }
 
 }  // namespace loopvla::kernels
