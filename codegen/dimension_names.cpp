@@ -30,7 +30,12 @@ const Node* first(const Graph& g, OpKind kind, ModelPart part, const std::functi
 const std::vector<std::string>& candidates(DimRole role, ModelPart part) {
   using Key = std::pair<DimRole, ModelPart>;
   static const std::map<Key, std::vector<std::string>> table = {
-      {{DimRole::kRows, ModelPart::kDecoder}, {"kActionTokens", "kSufficiencyTokens"}},
+      {{DimRole::kRows, ModelPart::kDecoder}, {"kActionTokens", "kSufficiencyTokens", "kImageTokens"}},
+      {{DimRole::kRows, ModelPart::kVision}, {"kPatches", "kImageTokens"}},
+      {{DimRole::kHeads, ModelPart::kVision}, {"kVisionHeads"}},
+      {{DimRole::kHeadDim, ModelPart::kVision}, {"kVisionHeadDim"}},
+      {{DimRole::kWidth, ModelPart::kVision}, {"kVisionHidden", "kVisionFfn", "kPatchValues", "kVisionMerged", "kHidden"}},
+      {{DimRole::kQkvColumn, ModelPart::kVision}, {"kVisionQkvDim", "kVisionHidden"}},
       {{DimRole::kRows, ModelPart::kActionHead}, {"kActionTokens"}},
       {{DimRole::kRows, ModelPart::kSufficiencyHead}, {"kSufficiencyTokens", "kActionTokens"}},
       {{DimRole::kHeads, ModelPart::kDecoder}, {"kHeads", "kKvHeads"}},
@@ -54,12 +59,14 @@ const std::vector<std::string>& candidates(DimRole role, ModelPart part) {
 ModelPart part_of(const std::string& node_name) {
   if (node_name.rfind("heads.action.", 0) == 0) return ModelPart::kActionHead;
   if (node_name.rfind("heads.sufficiency.", 0) == 0) return ModelPart::kSufficiencyHead;
+  if (node_name.rfind("vision.", 0) == 0) return ModelPart::kVision;
   return ModelPart::kDecoder;
 }
 
 DimensionNames::DimensionNames(const Graph& graph) {
   find_decoder(graph);
   find_heads(graph);
+  find_vision(graph);
 }
 
 void DimensionNames::add(const std::string& name, int64_t value, const std::string& definition, const std::string& comment) {
@@ -128,6 +135,29 @@ void DimensionNames::find_heads(const Graph& g) {
     const Type& q = g.node(attention->operands[0]).type;
     add("kSufficiencyHeads", q.dims[1], std::to_string(q.dims[1]), "the sufficiency head's cross-attention heads");
     add("kSufficiencyHeadDim", q.dims[2], std::to_string(q.dims[2]), "");
+  }
+}
+
+// Sizes of the vision tower: the first block's attention and MLP, the patch rows and the merger.
+void DimensionNames::find_vision(const Graph& g) {
+  if (const Node* attention = first(g, OpKind::kSegmentAttention, ModelPart::kVision)) {
+    const Type& q = g.node(attention->operands[0]).type;
+    add("kPatches", q.dims[0], std::to_string(q.dims[0]), "the vision tower's rows: every image's patches");
+    add("kVisionHeads", q.dims[1], std::to_string(q.dims[1]), "the vision tower's attention heads");
+    add("kVisionHeadDim", q.dims[2], std::to_string(q.dims[2]), "");
+    add("kVisionHidden", q.dims[1] * q.dims[2], "kVisionHeads * kVisionHeadDim", "the vision tower's width");
+    add("kVisionQkvDim", 3 * q.dims[1] * q.dims[2], "3 * kVisionHidden", "its fused q|k|v projection");
+  }
+  if (const Node* embed = first(g, OpKind::kLinear, ModelPart::kVision)) {
+    const int64_t values = g.node(embed->operands[1]).type.dims[1];
+    add("kPatchValues", values, std::to_string(values), "one pixel_values row: C * T * P * P");
+  }
+  if (const Node* fc1 = first(g, OpKind::kLinear, ModelPart::kVision, [](const Node& n) { return n.name.find(".mlp.fc1") != std::string::npos; })) {
+    add("kVisionFfn", fc1->type.dims.back(), std::to_string(fc1->type.dims.back()), "the vision tower's MLP width");
+  }
+  if (const Node* merger = first(g, OpKind::kLinear, ModelPart::kVision, [](const Node& n) { return n.name == "vision.merger.fc1"; })) {
+    add("kImageTokens", merger->type.dims[0], std::to_string(merger->type.dims[0]), "image tokens: patches / merge^2");
+    add("kVisionMerged", merger->type.dims[1], std::to_string(merger->type.dims[1]), "a merged 2x2 block of patches");
   }
 }
 

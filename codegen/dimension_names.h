@@ -28,9 +28,9 @@ enum class DimRole : uint8_t {
   kRopeRows,   // rows of the folded rotary tables
 };
 
-enum class ModelPart : uint8_t { kDecoder, kActionHead, kSufficiencyHead };
+enum class ModelPart : uint8_t { kDecoder, kActionHead, kSufficiencyHead, kVision };
 
-// The part a node belongs to, from its name (heads.action.*, heads.sufficiency.*, else decoder).
+// The part a node belongs to, from its name (heads.action.*, heads.sufficiency.*, vision.*, else decoder).
 ModelPart part_of(const std::string& node_name);
 
 class DimensionNames {
@@ -53,6 +53,7 @@ class DimensionNames {
   void add(const std::string& name, int64_t value, const std::string& definition, const std::string& comment);
   void find_decoder(const Graph& graph);
   void find_heads(const Graph& graph);
+  void find_vision(const Graph& graph);
   const Named* find(const std::string& name) const;
 
   std::vector<Named> dims_;

@@ -922,7 +922,7 @@ std::string ModelEmitter::model_info() const {
     << "    .context_scratch_floats = context_scratch_floats,  // threaded kernels, for the pool made at open\n"
     << "    .decoded_floats = " << decoded_floats_ << ",  // quantized weights read as floats, decoded at open\n"
     << "    .inputs = kInputs,\n"
-    << (pixel_values_ != kNoValue ? "    .alternatives = kAlternatives,\n" : "")
+    << (pixel_values_ != kNoValue ? "    .alternatives = kAlternatives,  // frames or pixel_values\n" : "    .alternatives = {},  // every input is required\n")
     << "    .outputs = kOutputs,\n"
     << "};\n";
   return m.str();

@@ -57,6 +57,7 @@ const ModelInfo kModel = {
     .context_scratch_floats = test_context_scratch,
     .decoded_floats = 0,
     .inputs = kTestInputs,
+    .alternatives = {},
     .outputs = kTestOutputs,
 };
 

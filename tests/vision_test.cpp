@@ -13,6 +13,8 @@
 #include "interpreter/interpreter.h"
 #include "interpreter/model_inputs.h"
 #include "passes/flops.h"
+#include "passes/passes.h"
+#include "graph/verifier.h"
 #include "pipeline/synth.h"
 #include "runtime/error.h"
 #include "runtime/vision_kernels.h"
@@ -153,6 +155,39 @@ TEST_F(TinyTower, RunMarksEveryBlockAndChecksTheImageInputs) {
   auto short_pixels = inputs;
   short_pixels["pixel_values"] = HostTensor::floats({20, 96}, std::vector<float>(20 * 96));
   EXPECT_NE(error_of([&] { complete_inputs(g, short_pixels); }).find("pixel_values has 20 rows"), std::string::npos);
+}
+
+// Codegen folds the position grid and the rotary angles into constants: the folded graph verifies
+// and computes the same bits as the unfolded one (both forms run in the interpreter).
+TEST_F(TinyTower, FoldedVisionConstantsAreBitIdentical) {
+  const std::vector<ImageGrid> grids = {{1, 4, 6}, {1, 8, 4}};
+  Graph g = build_decoder_graph(checkpoint_, {0, true, grids});
+  const int64_t image = *checkpoint_->config.image_token_id;
+  std::vector<int64_t> ids = {1, 2};
+  ids.insert(ids.end(), 6, image);
+  ids.push_back(3);
+  ids.insert(ids.end(), 8, image);
+  const int64_t values = checkpoint_->config.vision->patch_values();
+  std::vector<float> pixels(static_cast<size_t>(56 * values));
+  for (size_t i = 0; i < pixels.size(); ++i) pixels[i] = std::sin(0.37f * static_cast<float>(i));
+  std::map<std::string, HostTensor> inputs = {{"input_ids", HostTensor::ints({static_cast<int64_t>(ids.size())}, ids)},
+                                              {"pixel_values", HostTensor::floats({56, values}, pixels)}};
+  complete_inputs(g, inputs);
+  const auto before = Interpreter(g, 2).run(inputs, {});
+  fold_vision_constants(g);
+  verify_graph(g);
+  int folded_ropes = 0, pos_embeds = 0;
+  for_each_node(g, [&](ValueId id) {
+    folded_ropes += g.node(id).kind == OpKind::kVisionRope && g.node(id).operands.size() == 3;
+    pos_embeds += g.node(id).kind == OpKind::kVisionPosEmbed;
+  });
+  EXPECT_EQ(folded_ropes, 2 * checkpoint_->config.vision->depth);
+  EXPECT_EQ(pos_embeds, 0);
+  const auto after = Interpreter(g, 2).run(inputs, {});
+  for (const char* name : {"image_embeds", "deepstack_embeds", "logits"}) {
+    ASSERT_TRUE(after.count(name)) << name;
+    EXPECT_TRUE(test::same_bits(before.at(name).f32, after.at(name).f32)) << name;
+  }
 }
 
 TEST_F(TinyTower, GridsThatDoNotMergeAreNamedErrors) {

@@ -5,7 +5,8 @@
 //   alloc_check WEIGHTS [THREADS] [TEXT_TOKENS]
 // Steps a prompt of TEXT_TOKENS (default 40) text tokens and the model's action and sufficiency
 // placeholders (policy.h: POLICY_ACTION_TOKEN_ID x POLICY_ACTION_TOKENS, then the sufficiency ones)
-// under several recipes, three times each, on a pool of THREADS (default 1), and prints the
+// (and, for a vision runtime, camera frames with the image placeholders they need) under several
+// recipes, three times each, on a pool of THREADS (default 1), and prints the
 // allocations seen in open (must be some: the counters work) and in the steps (must be none).
 #include <dirent.h>
 
@@ -71,6 +72,16 @@ int main(int argc, char** argv) {
   const int64_t text_tokens = argc > 3 ? std::atoll(argv[3]) : 40;
   std::vector<int64_t> ids;
   for (int64_t t = 1; t <= text_tokens; ++t) ids.push_back(t);
+#ifdef POLICY_VIEWS
+  // A vision runtime: camera frames (a gradient) through the runtime's preprocessing, and one
+  // image placeholder per merged patch of every view.
+  std::vector<uint8_t> frames(static_cast<size_t>(POLICY_VIEWS * POLICY_FRAME_HEIGHT * POLICY_FRAME_WIDTH * 3));
+  for (size_t i = 0; i < frames.size(); ++i) frames[i] = static_cast<uint8_t>(i * 7 % 256);
+  const std::vector<int64_t> grids = POLICY_IMAGE_GRIDS;
+  for (size_t g = 0; g + 2 < grids.size(); g += 3) {
+    for (int64_t k = 0; k < grids[g] * grids[g + 1] * grids[g + 2] / (POLICY_SPATIAL_MERGE * POLICY_SPATIAL_MERGE); ++k) ids.push_back(POLICY_IMAGE_TOKEN_ID);
+  }
+#endif
   for (int i = 0; i < POLICY_ACTION_TOKENS; ++i) ids.push_back(POLICY_ACTION_TOKEN_ID);
   for (int i = 0; i < POLICY_SUFFICIENCY_TOKENS; ++i) ids.push_back(POLICY_SUFFICIENCY_TOKEN_ID);
   const int64_t seq = static_cast<int64_t>(ids.size());
@@ -93,11 +104,19 @@ int main(int argc, char** argv) {
     const policy_tensor spec = policy_input_spec(i);
     if (std::strcmp(spec.name, "input_ids") == 0) policy_set_input(&in, i, ids.data());
     else if (std::strcmp(spec.name, "position_ids") == 0) policy_set_input(&in, i, positions.data());
+#ifdef POLICY_VIEWS
+    else if (std::strcmp(spec.name, "frames") == 0) policy_set_input(&in, i, frames.data());
+    else if (std::strcmp(spec.name, "pixel_values") == 0) continue;  // the frames instead
+#endif
     else {
       std::fprintf(stderr, "alloc_check: unexpected input %s\n", spec.name);
       return 2;
     }
   }
+#ifdef POLICY_VIEWS
+  in.frame_height = POLICY_FRAME_HEIGHT;
+  in.frame_width = POLICY_FRAME_WIDTH;
+#endif
   const int threads_after_open = thread_count();
   const char* recipes[] = {"fixed:1", "fixed:4", "optimal", "adaptive:0.5", "adaptive:0.99", "adaptive:1"};
   policy_outputs out{};

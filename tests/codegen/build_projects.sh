@@ -9,9 +9,10 @@
 #   small-f32-* the same loop model optimized without quantization, small-bf16-* with
 #   --precision bf16 (its shapes are large enough that the kernels run threaded).
 # WORK/qwen2-rt:   the plain decoder of the tests/data/hf-tiny/qwen2 fixture (hidden states, logits).
+# WORK/vision-rt:  a tiny Qwen3-VL loop model with its vision tower for two views, taking camera frames.
 # WORK/inputs.safetensors: random inputs for the bundled model.
 # WORK/alloc_check: tests/codegen/alloc_check.cpp linked against the bundled libpolicy.a;
-#   WORK/alloc_check_small against small-rt's.
+#   WORK/alloc_check_small against small-rt's, WORK/alloc_check_vision against vision-rt's (frames in).
 set -euo pipefail
 loopvla="$1"; cxx="$2"; work="$3"; data="$4"
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -43,8 +44,19 @@ fi
 
 "$loopvla" build "$data/hf-tiny/qwen2" -o qwen2-rt > /dev/null
 
+# The vision tower in a generated runtime: the tiny Qwen3-VL synth (f32) converted for two 16x16
+# views (grids 1x4x4), taking 20x12 camera frames that the runtime's preprocessing resizes.
+"$loopvla" synth --preset tiny --arch qwen3-vl --dtype f32 --seed 5 -o vision-hf > /dev/null
+cat > vision-hf/preprocessor_config.json << 'EOF'
+{"patch_size": 4, "merge_size": 2, "temporal_patch_size": 2, "min_pixels": 256, "max_pixels": 65536,
+ "image_mean": [0.48145466, 0.4578275, 0.40821073], "image_std": [0.26862954, 0.26130258, 0.27577711]}
+EOF
+"$loopvla" convert vision-hf -o vision-loop.safetensors --anchor-layers 2 --loop-layers 1 --iterations 4 --image-grid 1x4x4,1x4x4 --seed 5 > /dev/null
+"$loopvla" build vision-loop.safetensors -o vision-rt --assets vision-hf --image-size 20x12 --views 2 --max-seq-len 64 > /dev/null
+
 # A saved input file for the tests that run the policy program directly (verify writes it).
 "$loopvla" verify bundled-opt.safetensors bundled-rt --random-inputs --seed 1 --seq-len 40 --save-inputs inputs.safetensors > /dev/null
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I small-rt "$here/alloc_check.cpp" small-rt/build/libpolicy.a -o alloc_check_small
-echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt and the alloc checks in $work"
+"$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I vision-rt "$here/alloc_check.cpp" vision-rt/build/libpolicy.a -o alloc_check_vision
+echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt, vision-rt and the alloc checks in $work"
