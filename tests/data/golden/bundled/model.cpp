@@ -265,6 +265,7 @@ const ModelInfo kModel = {
     .context_scratch_floats = context_scratch_floats,  // threaded kernels, for the pool made at open
     .decoded_floats = 0,  // quantized weights read as floats, decoded at open
     .inputs = kInputs,
+    .alternatives = {},  // every input is required
     .outputs = kOutputs,
 };
 
