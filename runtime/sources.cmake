@@ -102,6 +102,23 @@ set(LOOPVLA_RUNTIME_TOKENIZER_HEADERS
   tokenizer/split_regex.h
   tokenizer/tokenizer.h
 )
+# The policy server (StarVLA's websocket protocol): loopvla_serve, needs Boost and msgpack-cxx
+# (serve/serve_dependencies.cmake finds them), so it is its own library, linked only by what serves.
+set(LOOPVLA_RUNTIME_SERVE_SOURCES
+  serve/example_batch.cpp
+  serve/message_router.cpp
+  serve/msgpack_codec.cpp
+  serve/policy_server.cpp
+  serve/serve_handler.cpp
+)
+set(LOOPVLA_RUNTIME_SERVE_FILES ${LOOPVLA_RUNTIME_SERVE_SOURCES}
+  serve/example_batch.h
+  serve/message_router.h
+  serve/msgpack_codec.h
+  serve/policy_server.h
+  serve/serve_handler.h
+  serve/serve_dependencies.cmake
+)
 # The generated policy program's main (built only in generated projects).
 set(LOOPVLA_RUNTIME_PROGRAM_SOURCES
   policy_main.cpp

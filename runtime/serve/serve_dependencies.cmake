@@ -1,0 +1,36 @@
+# What the policy server (runtime/serve) needs, found once and gathered in the interface target
+# loopvla_serve_deps: Boost's headers (Asio and Beast; Boost.System is header-only since 1.69) and
+# msgpack-cxx (header-only). loopvla includes this from runtime/serve/CMakeLists.txt; a generated
+# project that serves includes the same file, so the robot's machine needs only the two Debian
+# packages libboost-dev and libmsgpack-cxx-dev (Debian's libmsgpack-dev is the C library alone).
+if(TARGET loopvla_serve_deps)
+  return()
+endif()
+
+find_package(Threads REQUIRED)
+find_package(Boost 1.70 REQUIRED)
+
+# msgpack-cxx's CMake package is named "msgpack-cxx" from release 6 on and "msgpack" before
+# (Debian 12's 4.1: target msgpackc-cxx); without either, the bare headers will do.
+find_package(msgpack-cxx CONFIG QUIET)
+if(TARGET msgpack-cxx)
+  set(LOOPVLA_MSGPACK_TARGET msgpack-cxx)
+else()
+  find_package(msgpack CONFIG QUIET)
+  if(TARGET msgpackc-cxx)
+    set(LOOPVLA_MSGPACK_TARGET msgpackc-cxx)
+  endif()
+endif()
+
+add_library(loopvla_serve_deps INTERFACE)
+target_link_libraries(loopvla_serve_deps INTERFACE Boost::boost Threads::Threads)
+if(LOOPVLA_MSGPACK_TARGET)
+  target_link_libraries(loopvla_serve_deps INTERFACE ${LOOPVLA_MSGPACK_TARGET})
+else()
+  find_path(LOOPVLA_MSGPACK_INCLUDE_DIR msgpack.hpp)
+  if(NOT LOOPVLA_MSGPACK_INCLUDE_DIR)
+    message(FATAL_ERROR "the policy server needs msgpack-cxx (Debian: apt install libmsgpack-cxx-dev)")
+  endif()
+  target_include_directories(loopvla_serve_deps SYSTEM INTERFACE ${LOOPVLA_MSGPACK_INCLUDE_DIR})
+  target_compile_definitions(loopvla_serve_deps INTERFACE MSGPACK_DEFAULT_API_VERSION=3)
+endif()
