@@ -8,6 +8,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy python3-torch
   libpcre2-dev libutf8proc-dev libicu-dev
+  libboost-dev libmsgpack-cxx-dev python3-websockets python3-msgpack
 )
 
 missing=()

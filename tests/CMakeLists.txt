@@ -61,6 +61,9 @@ add_test(NAME Reference.PreprocessMatchesPyTorch
           --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/preprocess-reference-work)
 set_tests_properties(Reference.PreprocessMatchesPyTorch PROPERTIES TIMEOUT 600)
 
+# The policy server (runtime/serve): C++ message tests and Python websocket client tests.
+add_subdirectory(serve)
+
 # Generated runtimes: built once by a fixture (tests/codegen/build_projects.sh), then checked.
 set(LOOPVLA_CODEGEN_WORK ${CMAKE_CURRENT_BINARY_DIR}/codegen-work)
 add_test(NAME Codegen.BuildProjects

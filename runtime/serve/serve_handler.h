@@ -46,6 +46,11 @@ struct NamedArray {
   std::vector<std::int64_t> shape;
   std::vector<std::uint8_t> bytes;
 
+  // Set dtype and shape and size `bytes` for them (reusing its capacity); the returned span is
+  // where the handler writes the elements.
+  std::span<float> resize_f32(std::span<const std::int64_t> new_shape);
+  std::span<std::int32_t> resize_i32(std::span<const std::int64_t> new_shape);
+  // The same, then the values copied in (values.size() must equal the shape's element count).
   void assign_f32(std::span<const float> values, std::span<const std::int64_t> new_shape);
   void assign_i32(std::span<const std::int32_t> values, std::span<const std::int64_t> new_shape);
 };
