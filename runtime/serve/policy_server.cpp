@@ -1,5 +1,6 @@
 #include "runtime/serve/policy_server.h"
 
+#include <chrono>
 #include <csignal>
 #include <iostream>
 #include <mutex>
@@ -41,6 +42,7 @@ struct PolicyServer::Impl {
   net::executor_work_guard<net::io_context::executor_type> inference_work{inference.get_executor()};
   tcp::acceptor acceptor{io};
   net::signal_set signals{io};
+  net::steady_timer accept_retry{io};
   std::vector<std::weak_ptr<Session>> sessions;
   bool stopped = false;
   std::thread worker;
@@ -165,13 +167,18 @@ void PolicyServer::Impl::accept_next() {
   acceptor.async_accept([this](beast::error_code error, tcp::socket socket) {
     if (stopped) return;
     if (error) {
+      // Out of file descriptors, say: try again shortly instead of spinning on the error.
       log("accept failed: " + error.message());
-    } else {
-      auto session = std::make_shared<Session>(std::move(socket), *this);
-      std::erase_if(sessions, [](const std::weak_ptr<Session>& s) { return s.expired(); });
-      sessions.push_back(session);
-      session->start();
+      accept_retry.expires_after(std::chrono::milliseconds(100));
+      accept_retry.async_wait([this](beast::error_code wait_error) {
+        if (!wait_error && !stopped) accept_next();
+      });
+      return;
     }
+    auto session = std::make_shared<Session>(std::move(socket), *this);
+    std::erase_if(sessions, [](const std::weak_ptr<Session>& s) { return s.expired(); });
+    sessions.push_back(session);
+    session->start();
     accept_next();
   });
 }
@@ -182,6 +189,7 @@ void PolicyServer::Impl::shut_down() {
   beast::error_code ignored;
   acceptor.close(ignored);
   signals.cancel(ignored);
+  accept_retry.cancel();
   for (const std::weak_ptr<Session>& weak : sessions) {
     if (std::shared_ptr<Session> session = weak.lock()) session->close();
   }

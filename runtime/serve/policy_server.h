@@ -10,6 +10,12 @@
 //   send keepalives); during a connection's own inference its pings wait, as in the authors'
 //   asyncio server, whose handler blocks its event loop.
 // - Compression off, no message size limit (as the authors' server: compression=None, max_size=None).
+//
+// Use (the generated `policy --serve PORT`):
+//   serve::ServeOptions options;  options.port = port;  options.metadata = {{"env", "libero"}};
+//   serve::PolicyServer server(options, serve::ServeSpec{2, 0, 0},
+//       [&](std::span<const serve::ServeExample> batch, serve::ServeResult& out) { ... });
+//   server.run();  // until SIGINT / SIGTERM
 #pragma once
 
 #include <cstdint>

@@ -3,6 +3,13 @@
 # msgpack-cxx (header-only). loopvla includes this from runtime/serve/CMakeLists.txt; a generated
 # project that serves includes the same file, so the robot's machine needs only the two Debian
 # packages libboost-dev and libmsgpack-cxx-dev (Debian's libmsgpack-dev is the C library alone).
+# In a generated project (runtime files under RUNTIME_DIR, sources.cmake included):
+#   include(${RUNTIME_DIR}/serve/serve_dependencies.cmake)
+#   list(TRANSFORM LOOPVLA_RUNTIME_SERVE_SOURCES PREPEND ${RUNTIME_DIR}/ OUTPUT_VARIABLE serve_sources)
+#   add_library(loopvla_serve STATIC ${serve_sources})
+#   target_include_directories(loopvla_serve PUBLIC <the folder above runtime/>)
+#   target_link_libraries(loopvla_serve PUBLIC loopvla_serve_deps nlohmann_json::nlohmann_json)
+#   target_link_libraries(policy PRIVATE loopvla_serve)
 if(TARGET loopvla_serve_deps)
   return()
 endif()

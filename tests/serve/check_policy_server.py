@@ -148,7 +148,9 @@ async def metadata_on_connect(server):
     async with connect(server.uri) as ws:
         metadata = unpackb(await ws.recv())
         check(metadata == {"env": "fake", "server": "loopvla", "views": 2, "image_height": HEIGHT,
-                           "image_width": WIDTH, "action_chunk": CHUNK, "action_dim": DIM}, f"metadata {metadata}")
+                           "image_width": WIDTH, "action_chunk": CHUNK, "action_dim": DIM,
+                           "address_sanitizer": metadata.get("address_sanitizer")}, f"metadata {metadata}")
+        check(isinstance(metadata["address_sanitizer"], bool), "metadata lacks address_sanitizer")
 
 
 async def ping(server):
@@ -268,7 +270,7 @@ async def survives_abrupt_disconnect(server):
 
 async def no_memory_growth(server):
     async with connect(server.uri) as ws:
-        await ws.recv()
+        sanitized = unpackb(await ws.recv())["address_sanitizer"]
         images = frames(12)
         message = packb(libero_request(images, "steady"))
         for _ in range(30):
@@ -278,6 +280,9 @@ async def no_memory_growth(server):
             await ws.send(message)
             await ws.recv()
         after = server.rss_kib()
+        if sanitized:  # AddressSanitizer keeps freed blocks in quarantine: RSS says nothing here
+            print(f"  server RSS {before} KiB -> {after} KiB (AddressSanitizer build: not bounded)")
+            return
         check(after - before <= 256, f"server RSS grew {after - before} KiB over 200 requests ({before} -> {after} KiB)")
         print(f"  server RSS {before} KiB -> {after} KiB over 200 requests")
 

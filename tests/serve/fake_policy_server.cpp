@@ -11,6 +11,13 @@
 #include "runtime/serve/policy_server.h"
 #include "tests/serve/fake_policy.h"
 
+// Under AddressSanitizer freed memory sits in quarantine, so the client cannot bound RSS growth.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+
 int main(int argc, char** argv) {
   CLI::App app{"loopvla's policy server around a deterministic fake policy (tests only)"};
   loopvla::serve::ServeOptions options;
@@ -26,7 +33,7 @@ int main(int argc, char** argv) {
 
   options.metadata = {{"env", "fake"}, {"server", "loopvla"}, {"views", spec.views},
                       {"image_height", spec.height}, {"image_width", spec.width}, {"action_chunk", 8},
-                      {"action_dim", 7}};
+                      {"action_dim", 7}, {"address_sanitizer", kAddressSanitizer}};
   try {
     loopvla::serve::test::FakePolicy policy{std::chrono::milliseconds(delay_ms)};
     loopvla::serve::PolicyServer server(options, spec, std::ref(policy));

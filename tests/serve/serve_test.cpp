@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <cstdlib>
+#include <cstring>
 #include <functional>
 #include <new>
 #include <optional>
@@ -213,7 +214,9 @@ TEST_F(ServeRouterTest, InferReplyHoldsExactActionsAndExtras) {
   EXPECT_EQ(actions.shape[0], 2);
   EXPECT_EQ(actions.shape[1], 8);
   EXPECT_EQ(actions.shape[2], 7);
-  const auto* values = reinterpret_cast<const float*>(actions.data.data());
+  // The array sits unaligned inside the reply: copy it out.
+  std::vector<float> values(actions.data.size() / sizeof(float));
+  std::memcpy(values.data(), actions.data.data(), values.size() * sizeof(float));
   const Example* examples[] = {&first, &second};
   for (int b = 0; b < 2; ++b) {
     std::uint64_t lang_sum = 0;
