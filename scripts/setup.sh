@@ -8,7 +8,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-numpy python3-torch python3-regex python3-yaml
   libpcre2-dev libutf8proc-dev libicu-dev
-  libyaml-cpp-dev
+  libyaml-cpp-dev libboost-dev libmsgpack-cxx-dev python3-websockets python3-msgpack
 )
 
 missing=()
