@@ -31,12 +31,14 @@ Command add_convert(CLI::App& app) {
   sub->add_option("--print-after", args->print_after, "dump the graph after a pass (truncate, loopify, attach_heads, dce, all)");
   sub->add_flag("--time-passes", args->time_passes, "report each pass's time");
   return [args] {
+    const bool run = is_starvla_run(args->source);
+    // A StarVLA run means its code's semantics unless --profile says otherwise.
+    if (run && args->flags.app->count("--profile") == 0) args->flags.options.spec.profile = "starvla";
     ConvertOptions options = conversion_options(args->flags);
     const LoopSpec& spec = options.spec;
     if (!args->print_after.empty()) options.passes.print_after.insert(args->print_after);
     options.passes.time_passes = args->time_passes;
     options.passes.log = &std::cout;
-    const bool run = is_starvla_run(args->source);
     if (run != !args->base_model.empty()) {
       throw InputError(run ? args->source + " is a StarVLA run: give --base-model BASE_DIR (the HF Qwen3-VL directory it was trained from)"
                            : "--base-model applies to a StarVLA run directory (with config.yaml), which " + args->source + " is not");
