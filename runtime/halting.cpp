@@ -1,6 +1,7 @@
 #include "runtime/halting.h"
 
 #include <algorithm>
+#include <charconv>
 #include <stdexcept>
 #include <cstdio>
 
@@ -56,9 +57,10 @@ std::string HaltingRecipe::to_string() const {
     case Kind::kOptimal: return "optimal";
     case Kind::kAdaptive:
     case Kind::kRemaining: {
-      char buf[48];
-      std::snprintf(buf, sizeof buf, "%s:%.17g", kind == Kind::kAdaptive ? "adaptive" : "remaining", theta);
-      return buf;
+      // The shortest text that parses back to the same double (0.2, not 0.20000000000000001).
+      char buf[32];
+      const auto end = std::to_chars(buf, buf + sizeof buf, theta).ptr;
+      return std::string(kind == Kind::kAdaptive ? "adaptive:" : "remaining:") + std::string(buf, end);
     }
   }
   return "?";

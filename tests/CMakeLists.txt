@@ -61,6 +61,14 @@ add_test(NAME Reference.PreprocessMatchesPyTorch
   COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_preprocess.py
           --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/preprocess-reference-work)
 set_tests_properties(Reference.PreprocessMatchesPyTorch PROPERTIES TIMEOUT 600)
+# StarVLA LoopOFT: the reference's own invariants, then loopvla's conversion and run against it.
+add_test(NAME Reference.StarvlaReferenceSelfCheck
+  COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_starvla.py --work ${CMAKE_CURRENT_BINARY_DIR}/starvla-self-work)
+set_tests_properties(Reference.StarvlaReferenceSelfCheck PROPERTIES TIMEOUT 600)
+add_test(NAME Reference.StarvlaRunsMatchPyTorch
+  COMMAND ${LOOPVLA_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/reference/check_starvla_loopvla.py
+          --loopvla $<TARGET_FILE:loopvla> --work ${CMAKE_CURRENT_BINARY_DIR}/starvla-reference-work)
+set_tests_properties(Reference.StarvlaRunsMatchPyTorch PROPERTIES TIMEOUT 600)
 
 # The policy server (runtime/serve): C++ message tests and Python websocket client tests.
 add_subdirectory(serve)

@@ -84,7 +84,8 @@ TEST(Halting, MatchesThePaperOnRandomScoreSequences) {
 TEST(Halting, RecipeParsing) {
   EXPECT_EQ(HaltingRecipe::parse("adaptive", 8).theta, 0.68);
   EXPECT_EQ(HaltingRecipe::parse("fixed:8", 8).fixed_iteration, 8);
-  EXPECT_EQ(HaltingRecipe::parse("adaptive:0.95", 8).to_string(), "adaptive:0.94999999999999996");
+  EXPECT_EQ(HaltingRecipe::parse("adaptive:0.95", 8).to_string(), "adaptive:0.95");
+  EXPECT_EQ(HaltingRecipe::parse("remaining:0.32", 8).to_string(), "remaining:0.32");
   for (const char* bad : {"fixed:0", "fixed:9", "fixed:x", "adaptive:0", "adaptive:1.5", "adaptive:-1", "adaptive:0.5x", "greedy", ""}) {
     EXPECT_THROW(HaltingRecipe::parse(bad, 8), InputError) << bad;
   }
