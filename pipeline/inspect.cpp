@@ -8,6 +8,7 @@
 
 #include "importer/checkpoint.h"
 #include "importer/json_file.h"
+#include "importer/model_file.h"
 #include "importer/model_loader.h"
 #include "importer/vision_graph.h"
 #include "passes/flops.h"
@@ -179,6 +180,13 @@ ojson inspect_file(const std::string& path, const InspectOptions& options) {
     const ojson parameters = {{"learned", counted.learned}, {"constants", counted.constants}, {"quantization_scales", counted.quantization_scales}};
     report.update({{"tensors", store.tensors().size()}, {"parameters", parameters}, {"dtypes", dtype_summary(store)},
                    {"bytes_on_disk", store.bytes_on_disk()}, {"values_checked", options.check_values}, {"notes", ojson::array()}});
+    // What travels in the file so that nothing of the source is needed to run it.
+    ojson assets = ojson::object();
+    for (const auto& [key, value] : file_metadata) {
+      if (key.rfind(kAssetPrefix, 0) == 0) assets[key.substr(std::string(kAssetPrefix).size())] = {{"bytes", value.size()}};
+    }
+    report["assets"] = assets;
+    if (config.contains("starvla")) report["starvla"] = config["starvla"];
     return report;
   }
   return {{"path", path},
@@ -190,6 +198,22 @@ ojson inspect_file(const std::string& path, const InspectOptions& options) {
           {"metadata", metadata},
           {"values_checked", options.check_values},
           {"notes", ojson::array()}};
+}
+
+// A StarVLA policy's prompt, statistics and un-normalization (loopvla.config "starvla").
+std::string render_starvla(const ojson& s) {
+  std::ostringstream out;
+  const ojson& p = s["prompt"];
+  const ojson& f = s["frame"];
+  const ojson& a = s["action_statistics"];
+  out << "  starvla        run " << s["run"].get<std::string>() << ", checkpoint " << s["checkpoint"].get<std::string>() << ", stop_threshold "
+      << s["stop_threshold"] << "\n"
+      << "  prompt         " << p["cot_prompt"].dump() << " with {instruction} = instruction + " << p["instruction_suffix"].dump()
+      << "; images first; then ids " << p["appended_ids"].dump() << "\n"
+      << "  frames         " << f["views"] << " views of " << f["width"] << "x" << f["height"] << " RGB\n"
+      << "  actions        " << s["unnormalize"].get<std::string>() << " with '" << a["embodiment"].get<std::string>() << "' min " << a["min"].dump()
+      << " max " << a["max"].dump() << " mask " << a["mask"].dump() << "\n";
+  return out.str();
 }
 
 std::string human_count(int64_t n) {
@@ -283,6 +307,12 @@ std::string render_inspect_text(const ojson& r) {
   if (r.contains("metadata")) {
     for (const auto& [key, value] : r["metadata"].items()) out << "  metadata       " << key << " = " << value.get<std::string>() << "\n";
   }
+  if (r.contains("assets") && !r["assets"].empty()) {
+    out << "  assets        ";
+    for (const auto& [name, a] : r["assets"].items()) out << " " << name << " (" << a["bytes"] << " bytes)";
+    out << "\n";
+  }
+  if (r.contains("starvla")) out << render_starvla(r["starvla"]);
   out << "  values         " << (r["values_checked"].get<bool>() ? "checked: all finite" : "not checked (--check-values)") << "\n";
   for (const auto& note : r["notes"]) out << "  note: " << note.get<std::string>() << "\n";
   return out.str();

@@ -8,8 +8,9 @@ self-contained), compared with the reference on the same frames and instruction:
   input_ids, iterations_run, selected_iteration equal; halting_s, halting_p, remaining within 1e-3;
   actions, normalized_actions within 1e-3 of max |a| (F32 weights) or 1e-2 (BF16 weights, f32 math
   in both); unnormalized_actions likewise (gripper exactly).
-Also: the `last` selection variant (convert --selection last, reference --select last); an older
-checkpoint chosen with --checkpoint; and bad runs (a missing config key, L*N != 24, statistics
+Also: the `last` selection variant (convert --selection last, reference --select last); the older
+single loop token (--sufficiency-token-ids 140000 --sufficiency-tokens 1); an older checkpoint chosen
+with --checkpoint; and bad runs (a missing config key, L*N != 24, statistics
 without the embodiment, a missing / extra / mis-shaped checkpoint tensor, no --base-model), each an
 exit code 2 with a message naming the problem and no output file.
 """
@@ -181,6 +182,13 @@ def main():
             got_last = self_contained_run(args.loopvla, root, last, images, os.path.join(root, "loopvla-last.safetensors"))
             if got_last is not None:
                 compare("B last", got_last, want_last, tolerance)
+            one = os.path.join(root, "policy-one-loop-token.safetensors")  # older LoopOFT: a single loop token
+            done = loopvla_cli(args.loopvla, "convert", run, "--base-model", base, "--sufficiency-token-ids", "140000", "--sufficiency-tokens", "1", "-o", one)
+            expect(done.returncode == 0, "B: convert with one loop token" + ("" if done.returncode == 0 else ": " + done.stderr.strip()))
+            want_one = reference(run, base, images, os.path.join(root, "reference-one.safetensors"), "--loop-tokens", "1")
+            got_one = self_contained_run(args.loopvla, root, one, images, os.path.join(root, "loopvla-one.safetensors"))
+            if got_one is not None:
+                compare("B one loop token", got_one, want_one, tolerance)
             decoy = os.path.join(run, "checkpoints", "steps_1000_model.safetensors")
             older = os.path.join(root, "policy-1000.safetensors")
             done = loopvla_cli(args.loopvla, "convert", run, "--base-model", base, "--checkpoint", decoy, "-o", older)
