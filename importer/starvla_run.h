@@ -1,5 +1,5 @@
 // A StarVLA LoopOFT training run, as the authors' trainer writes it (our reading of their code:
-// ../shared/reference/starvla-loopoft.md §4, DESIGN.md §5):
+// docs/starvla-loopoft.md §4):
 //   RUN_DIR/config.yaml               framework.qwenvl.{num_preserved_layers, num_loop, stop_threshold},
 //                                     framework.action_model.{action_dim, past/future_action_window_size},
 //                                     datasets.vla_data.CoT_prompt
