@@ -48,6 +48,22 @@ cmake -S "$root/examples/control_loop" -B "$work/control-loop-build" -DPOLICY_DI
 cmake --build "$work/control-loop-build" -j >> "$work/control-loop-build.log" 2>&1
 "$work/control-loop-build/control_loop" "$work/example-runtime/weights.bin" "$root/examples/control_loop/observations.txt" --hz 10
 
+echo "== 8. frames in, actions out: a tiny StarVLA LoopOFT run in the authors' format (tests/reference/make_starvla_run.py) -> convert -> two camera frames + an instruction -> an action chunk"
+/usr/bin/python3 "$root/tests/reference/make_starvla_run.py" "$work/starvla" --layers-per-block 3 --loops 8 --dtype bf16 --format pt --stop-threshold 0.2 --seed 2
+"$loopvla" convert "$work/starvla/run" --base-model "$work/starvla/base" -o "$work/starvla-policy.safetensors"
+"$loopvla" inspect "$work/starvla-policy.safetensors" | grep -E "profile|prompt|frames|actions" | cut -c1-160
+"$loopvla" run "$work/starvla-policy.safetensors" --image "$work/starvla/images/primary.png" --image "$work/starvla/images/wrist.png" \
+  --instruction "put both the alphabet soup and the tomato sauce in the basket" -o "$work/starvla-step.safetensors"
+/usr/bin/python3 - "$work/starvla-step.safetensors" "$root/tests/reference" <<'PY'
+import sys
+sys.path.insert(0, sys.argv[2])
+import numpy as np, safetensors_np
+out = safetensors_np.read(sys.argv[1])[0]
+np.set_printoptions(precision=3, suppress=True)
+print(f"   {len(out['input_ids'])} prompt tokens; action chunk (un-normalized, 8 steps x 7 DoF: xyz, rotation, gripper):")
+print(out["unnormalized_actions"])
+PY
+
 binary=$(stat -c %s "$work/example-runtime/build/policy")
 echo "== summary"
 echo "   model: $(du -sh "$work/example-hf" | cut -f1) HF checkpoint -> $(du -h "$work/example-loop.safetensors" | cut -f1) loop form -> $(du -h "$work/example-opt.safetensors" | cut -f1) optimized -> $(du -h "$work/example-runtime/weights.bin" | cut -f1) packed weights"
