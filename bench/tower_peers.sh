@@ -8,5 +8,5 @@ build="${1:-$root/build}"
 work="$build/bench-tower"
 mkdir -p "$work"
 [ -d "$work/hf" ] || "$build/cli/loopvla" synth --preset qwen3-vl-2b --layers 3 --dtype bf16 --seed 1 -o "$work/hf" > /dev/null
-/usr/bin/python3 "$root/bench/peers/tower_peers.py" --loopvla "$build/cli/loopvla" --model "$work/hf" --work "$work" \
+/usr/bin/python3 "$root/bench/peers/tower_peers.py" --loopvla "$build/cli/loopvla" --bench-tower "$build/bench/bench_tower" --model "$work/hf" --work "$work" \
   --runs "${RUNS:-3}" --threads "${THREADS:-2}"

@@ -3,8 +3,8 @@ heads, FFN 4096, patch 16, merge 2, DeepStack [5, 11, 17]; about 2 x 155 GFLOP),
 interpreter against PyTorch fp32 and bf16 (Debian's python3-torch, oneDNN for bf16), same inputs,
 same machine, one after another. Driven by bench/tower_peers.sh, which writes the checkpoint.
 
-loopvla's tower time is `loopvla run` with the images minus `loopvla run` of a text-only prompt of
-the same length on the same model (the decoder and the load are the same in both), medians.
+loopvla's tower time is bench_tower's: in process after the load, a run with the images minus a
+text-only run of the same length on the same model (the decoder is the same in both), medians.
 """
 import argparse
 import json
@@ -24,15 +24,10 @@ import vision_reference as ref  # noqa: E402
 IMAGE_PAD, VISION_START, VISION_END = 151655, 151652, 151653
 
 
-def timed(command):
-    start = time.perf_counter()
-    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - start
-
-
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--loopvla", required=True)
+    p.add_argument("--bench-tower", required=True, help="build/bench/bench_tower")
     p.add_argument("--model", required=True)
     p.add_argument("--work", required=True)
     p.add_argument("--runs", type=int, default=3)
@@ -56,14 +51,15 @@ def main():
     safetensors_np.write(text_only, {"input_ids": np.array(text, np.int64)})
     out = os.path.join(a.work, "out.safetensors")
 
-    base = [a.loopvla, "run", a.model, "--threads", str(a.threads), "-o", out]
-    loopvla_runs = []
-    for _ in range(a.runs + 1):
-        loopvla_runs.append(timed(base + ["--inputs", with_images, "--outputs", "image_embeds"]) - timed(base + ["--inputs", text_only, "--outputs", "hidden_states"]))
-    ours = safetensors_np.read(out)  # the last run wrote the text-only output; rerun once for the values
-    subprocess.run(base + ["--inputs", with_images, "--outputs", "image_embeds,deepstack_embeds"], check=True, stdout=subprocess.DEVNULL)
+    # loopvla: in-process (bench_tower), so the model load is not timed; the tower is the difference
+    # between a run with the images and a text-only run of the same length.
+    done = subprocess.run([a.bench_tower, a.model, with_images, text_only, str(a.runs), str(a.threads)], check=True, capture_output=True, text=True)
+    timing = json.loads(done.stdout.strip().splitlines()[-1])
+    subprocess.run([a.loopvla, "run", a.model, "--threads", str(a.threads), "-o", out, "--inputs", with_images, "--outputs", "image_embeds,deepstack_embeds"],
+                   check=True, stdout=subprocess.DEVNULL)
     ours = safetensors_np.read(out)[0]
-    results = {"loopvla-f32 (interpreter, f32 math over bf16 weights)": statistics.median(loopvla_runs[1:])}
+    results = {"loopvla-f32 (interpreter, f32 math over bf16 weights)": timing["tower_s"]}
+    print(f"  loopvla: with images {timing['with_images_s']:.2f} s, text-only {timing['text_only_s']:.2f} s (the decoder, {len(ids)} tokens)")
 
     for name, dtype in (("torch-f32", torch.float32), ("torch-bf16", torch.bfloat16)):
         weights = {k: v.to(dtype) for k, v in w.items() if k.startswith("model.visual.")}

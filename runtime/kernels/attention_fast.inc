@@ -32,11 +32,12 @@ inline float madd(float a, float b, float c) {
 #endif
 }
 
-// scores[j] = sum over d of q[d] kt[d, j] (kt: keys transposed, [head_dim, kv_len]), blocks of
-// 4 vectors of keys accumulated in registers.
-void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t head_dim, float* scores) {
+// scores[j] = sum over d of q[d] kt[d, j] for j < count (kt: keys transposed, [head_dim, kv_len]),
+// blocks of 4 vectors of keys accumulated in registers. A score's bits do not depend on `count`:
+// the vector body and the scalar tail both fuse each multiply-add (madd).
+void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t count, int64_t head_dim, float* scores) {
   int64_t j = 0;
-  for (; j + 4 * kLanes <= kv_len; j += 4 * kLanes) {
+  for (; j + 4 * kLanes <= count; j += 4 * kLanes) {
     Vec acc[4] = {};
     for (int64_t d = 0; d < head_dim; ++d) {
       const float qd = q[d];
@@ -44,11 +45,18 @@ void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t head_di
     }
     std::memcpy(scores + j, acc, sizeof acc);
   }
-  for (; j < kv_len; ++j) {
+  for (; j < count; ++j) {
     float sum = 0;
     for (int64_t d = 0; d < head_dim; ++d) sum = madd(q[d], kt[d * kv_len + j], sum);
     scores[j] = sum;
   }
+}
+
+// Keys query t may see form a prefix [0, n) under a causal mask (and all of them unmasked); the
+// structured mask lets sufficiency tokens see later ones, so it has no prefix: kv_len. Masked keys
+// only ever contribute exact zeros, so skipping them changes no bit.
+int64_t visible_prefix(const AttentionMask& mask, int64_t t, int64_t kv_len) {
+  return mask.kind == MaskKind::kCausal ? std::min(kv_len, t + 1) : kv_len;
 }
 
 // e^x for x <= 0 (softmax after the max shift), branch-free so loops over it vectorize: x = n ln2 + r
@@ -133,16 +141,17 @@ void attention_heads(const float* q, const float* k, const float* v, int64_t q_l
     }
     for (int64_t t = 0; t < q_len; ++t) {
       const float* qt = q + (t * q_heads + h) * head_dim;
-      key_scores(qt, kt, kv_len, head_dim, scores);
-      apply_mask(mask, t, kv_len, scale, scores);
+      const int64_t keys = visible_prefix(mask, t, kv_len);
+      key_scores(qt, kt, kv_len, keys, head_dim, scores);
+      apply_mask(mask, t, keys, scale, scores);
       float max_score = -std::numeric_limits<float>::infinity();
-      for (int64_t j = 0; j < kv_len; ++j) max_score = std::max(max_score, scores[j]);
+      for (int64_t j = 0; j < keys; ++j) max_score = std::max(max_score, scores[j]);
       float total = 0;
-      for (int64_t j = 0; j < kv_len; ++j) {
+      for (int64_t j = 0; j < keys; ++j) {
         scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
         total += scores[j];
       }
-      weighted_values(scores, v + kvh * v_dim, kv_heads * v_dim, kv_len, v_dim, 1.0f / total, out + (t * q_heads + h) * v_dim);
+      weighted_values(scores, v + kvh * v_dim, kv_heads * v_dim, keys, v_dim, 1.0f / total, out + (t * q_heads + h) * v_dim);
     }
   }
 }
