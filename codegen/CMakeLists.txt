@@ -21,6 +21,7 @@ add_library(loopvla_codegen
   dimension_names.cpp
   emit_model.cpp
   frame_input.cpp
+  instruction_source.cpp
   project.cpp
   weights_layout.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/embedded_runtime.cpp

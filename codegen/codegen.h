@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "graph/ir.h"
 #include "runtime/preprocess/image_preprocess.h"
@@ -27,11 +28,37 @@ struct FrameInput {
   std::string config_json;  // preprocessor_config.json as read; copied into the project for `verify`
 };
 
+// The action statistics of a StarVLA policy (loopvla.config starvla.action_statistics): the
+// runtime's policy_unnormalize_actions applies the LIBERO client's rule with them.
+struct ActionStatistics {
+  std::vector<double> min, max;
+  std::vector<bool> mask;
+};
+
+// Words in (runtime/policy_instruction.h): the tokenizer packed beside the weights and the model's
+// prompt rule, so policy_set_instruction builds input_ids as `loopvla run --instruction` does.
+struct InstructionInput {
+  std::string tokenizer_json;                     // written verbatim as DIR/tokenizer.json
+  std::string prompt_template = "{instruction}";  // StarVLA: its CoT prompt
+  std::string instruction_suffix;                 // StarVLA: the action request with its placeholders
+  std::optional<ActionStatistics> statistics;
+};
+
 struct CodegenOptions {
   int64_t max_seq_len = 0;  // 0: the graph's bound, at most kDefaultMaxSeqLen
   std::string source;       // shown in the generated files' header comments
   std::optional<FrameInput> frames;
+  std::optional<InstructionInput> instruction;
 };
+
+// The policy.h macros and the instruction.cpp of a project with a tokenizer: the rule's strings,
+// the image pads of the compiled views (image_grids, merged by `merge`), the placeholders of the
+// graph's token_positions nodes, the action statistics. InputError when they do not fit the graph.
+std::string instruction_macros(const Graph& graph, const InstructionInput& instruction);
+std::string instruction_source(const Graph& graph, const InstructionInput& instruction, int64_t merge);
+
+// Whether the graph has a top-level input named `name`.
+bool graph_has_input(const Graph& graph, const std::string& name);
 
 // The tower's grids (t, h, w per image) from the graph attribute image_grids; none without a tower.
 std::vector<int64_t> image_grids_of(const Graph& graph);

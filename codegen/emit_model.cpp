@@ -770,6 +770,7 @@ std::string ModelEmitter::policy_header() const {
     h << "#define POLICY_IMAGE_GRIDS {" << int_list(image_grids_of(g_)) << "}  /* image_grid_thw the vision tower was built for: (t, h, w) per image */\n";
   }
   if (pixel_values_ != kNoValue) h << frame_macros();
+  h << options_.extra_macros;
   h << "\n";
   h << "/* One control step's inputs; S = seq_len. */\nstruct policy_inputs {\n  int64_t seq_len;\n";
   for (ValueId id : inputs_) {

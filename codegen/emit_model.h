@@ -23,6 +23,7 @@ struct EmitOptions {
   int64_t max_seq_len = 0;  // S bound of the generated code (the arena is planned for it)
   std::string source;       // what the model was generated from, for the header comment
   std::optional<FrameInput> frames;  // camera frames preprocessed in the runtime, feeding pixel_values
+  std::string extra_macros;          // more policy.h constants (the instruction's: instruction_macros)
 };
 
 ModelSources emit_model(const Graph& graph, const WeightsLayout& layout, const std::map<ValueId, ConstantUse>& uses,

@@ -11,15 +11,15 @@ std::string grid_text(const std::vector<int64_t>& g, size_t i) {
   return std::to_string(g[i]) + "x" + std::to_string(g[i + 1]) + "x" + std::to_string(g[i + 2]);
 }
 
-bool has_input(const Graph& graph, const std::string& name) {
+}  // namespace
+
+bool graph_has_input(const Graph& graph, const std::string& name) {
   for (ValueId id : graph.top()) {
     const Node& n = graph.node(id);
     if (n.kind == OpKind::kInput && attr_string(n, "name") == name) return true;
   }
   return false;
 }
-
-}  // namespace
 
 std::vector<int64_t> image_grids_of(const Graph& graph) {
   const auto it = graph.attrs().find("image_grids");
@@ -31,7 +31,7 @@ std::vector<int64_t> image_grids_of(const Graph& graph) {
 
 void check_frame_input(const Graph& graph, const FrameInput& f) {
   const std::vector<int64_t> grids = image_grids_of(graph);
-  if (grids.empty() || !has_input(graph, "pixel_values")) {
+  if (grids.empty() || !graph_has_input(graph, "pixel_values")) {
     throw InputError("--image-size / --views: the model has no vision tower (convert it with --image-grid to deploy camera frames)");
   }
   const auto images = static_cast<int64_t>(grids.size() / 3);

@@ -6,11 +6,16 @@
 #include <cstdarg>
 #include <cstdio>
 #include <exception>
+#include <iterator>
+#include <memory>
 #include <string>
 
 #include "policy.h"
 #include "runtime/error.h"
 #include "runtime/policy_model.h"
+#ifdef POLICY_HAS_INSTRUCTION
+#include "runtime/policy_instruction.h"
+#endif
 
 namespace loopvla::policy {
 
@@ -139,7 +144,11 @@ policy_handle* policy_open(const char* weights_path, int threads, char* error, s
     return nullptr;
   }
   try {
-    return loopvla::policy::open_model(weights_path, threads).release();
+    std::unique_ptr<policy_handle> h = loopvla::policy::open_model(weights_path, threads);
+#ifdef POLICY_HAS_INSTRUCTION
+    h->instruction = loopvla::policy::open_instruction(weights_path);  // tokenizer.json beside the weights
+#endif
+    return h.release();
   } catch (const std::exception& e) {
     loopvla::policy::copy_error(e.what(), error, error_size);
     return nullptr;
@@ -179,6 +188,36 @@ int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, si
 }
 
 policy_recipe policy_default_recipe(void) { return kModel.default_recipe; }
+
+#ifndef POLICY_HAS_INSTRUCTION
+// With a tokenizer, runtime/policy_instruction.cpp defines it.
+int policy_set_instruction(policy_handle* h, policy_inputs*, const char*) {
+  if (h == nullptr) return 1;
+  return h->fail("policy_set_instruction: this runtime was generated without a tokenizer (the model file carried no tokenizer.json; give codegen --assets DIR)");
+}
+#endif
+
+int policy_unnormalize_actions(const float* normalized, int64_t count, float* out) {
+#ifdef POLICY_HAS_ACTION_STATISTICS
+  static constexpr double low[] = POLICY_ACTION_MIN, high[] = POLICY_ACTION_MAX;
+  static constexpr int mask[] = POLICY_ACTION_MASK;
+  constexpr int64_t dims = POLICY_ACTION_DIM;
+  static_assert(std::size(low) == dims && std::size(high) == dims && std::size(mask) == dims, "one statistic per action dimension");
+  if (normalized == nullptr || out == nullptr || count < 0 || count % dims != 0) return 1;
+  for (int64_t i = 0; i < count; ++i) {
+    const int64_t d = i % dims;
+    // In double, as the client's numpy does on the float32 model output with float64 statistics.
+    double v = std::clamp(static_cast<double>(normalized[i]), -1.0, 1.0);
+    if (d == dims - 1) v = v < 0.5 ? 0.0 : 1.0;
+    if (mask[d] != 0) v = 0.5 * (v + 1.0) * (high[d] - low[d]) + low[d];
+    out[i] = static_cast<float>(v);
+  }
+  return 0;
+#else
+  (void)normalized, (void)count, (void)out;
+  return 1;
+#endif
+}
 
 int policy_input_count(void) { return static_cast<int>(kModel.inputs.size()); }
 

@@ -46,6 +46,21 @@ int policy_step(policy_handle* handle, const policy_inputs* inputs, const policy
 const char* policy_last_error(const policy_handle* handle);
 void policy_close(policy_handle* handle);
 
+/* Words in: sets inputs->input_ids (and position_ids, when the model takes them) and
+ * inputs->seq_len from a UTF-8 instruction, the prompt built as `loopvla run --instruction` builds
+ * it (the model's prompt rule, the Qwen3-VL chat prompt with one vision block per view, the loop's
+ * placeholders). The ids live in the handle until the next call or policy_close. Runs before a
+ * step and may allocate (the tokenizer's work); the handle's buffers do not grow across calls.
+ * 0 on success, else non-zero and policy_last_error says why (a runtime generated without a
+ * tokenizer: policy.h lacks POLICY_HAS_INSTRUCTION; invalid UTF-8; a prompt above POLICY_MAX_SEQ_LEN). */
+int policy_set_instruction(policy_handle* handle, policy_inputs* inputs, const char* utf8);
+/* StarVLA policies (policy.h defines POLICY_HAS_ACTION_STATISTICS): `count` values of normalized
+ * actions (a step's `action`, [POLICY_CHUNK, POLICY_ACTION_DIM]; count a multiple of
+ * POLICY_ACTION_DIM) un-normalized into `out` as the authors' LIBERO client does: clip to [-1, 1],
+ * the last dimension thresholded at 0.5 to {0, 1}, masked dimensions 0.5 (a + 1)(max - min) + min.
+ * 0, or non-zero when the model has no action statistics or count does not fit. */
+int policy_unnormalize_actions(const float* normalized, int64_t count, float* out);
+
 /* "fixed:K", "optimal", "adaptive", "adaptive:THETA" or "remaining:TAU"; 0 on success. */
 int policy_parse_recipe(const char* text, policy_recipe* recipe, char* error, size_t error_size);
 policy_recipe policy_default_recipe(void);

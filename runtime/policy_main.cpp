@@ -5,6 +5,14 @@
 //
 //   policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace]
 //          [--repeat N] [--threads N]
+//   policy --image A.png --image B.png --instruction TEXT -o OUT.safetensors [...]
+//   policy --serve PORT [--host 127.0.0.1] [--weights FILE] [--recipe R] [--threads N]
+//
+// --image/--instruction (models generated with a tokenizer and camera frames): one PNG or JPEG per
+// view at the compiled frame size, decoded as `loopvla run --image` does; the prompt built by
+// policy_set_instruction; OUT holds what `loopvla run` writes for the same files (input_ids, the
+// model's outputs, normalized_actions and, for StarVLA policies, unnormalized_actions).
+// --serve: StarVLA's websocket policy server (runtime/policy_serve.h), PORT 0 for a free one.
 //
 // --weights defaults to $POLICY_WEIGHTS, else weights.bin beside the program or one folder up.
 // --threads: the kernels' threads (default 0: the CPUs this process may run on); the outputs do
@@ -22,6 +30,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -29,8 +38,12 @@
 #include "runtime/error.h"
 #include "runtime/host_tensor.h"
 #include "runtime/io/tensor_io.h"
+#include "runtime/policy_serve.h"
 #include "runtime/positions.h"
 #include "runtime/thread_pool.h"
+#ifdef POLICY_WITH_IMAGE_FILES
+#include "runtime/preprocess/image_file.h"
+#endif
 
 namespace {
 
@@ -38,14 +51,18 @@ using loopvla::HostTensor;
 using loopvla::InputError;
 
 struct Args {
-  std::string inputs, output, weights, recipe;
+  std::string inputs, output, weights, recipe, instruction, host = "127.0.0.1";
+  std::vector<std::string> images;
+  int serve_port = -1;  // -1: not serving
   bool trace = false;
   int repeat = 1;
   int threads = 0;
 };
 
 [[noreturn]] void usage(const std::string& problem) {
-  throw InputError(problem + "\nusage: policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N] [--threads N]");
+  throw InputError(problem +
+                   "\nusage: policy (--inputs IN.safetensors | --image FILE... --instruction TEXT) -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N] [--threads N]"
+                   "\n       policy --serve PORT [--host ADDRESS] [--weights FILE] [--recipe R] [--threads N]");
 }
 
 // A whole decimal number within [low, high], or a usage error naming the flag.
@@ -75,12 +92,24 @@ Args parse(int argc, char** argv) {
     else if (flag == "-o" || flag == "--output") a.output = value();
     else if (flag == "--weights") a.weights = value();
     else if (flag == "--recipe") a.recipe = value();
+    else if (flag == "--image") a.images.push_back(value());
+    else if (flag == "--instruction") a.instruction = value();
+    else if (flag == "--serve") a.serve_port = int_flag(flag, value(), 0, 65535);
+    else if (flag == "--host") a.host = value();
     else if (flag == "--trace") a.trace = true;
     else if (flag == "--repeat") a.repeat = int_flag(flag, value(), 1, 1000000);
     else if (flag == "--threads") a.threads = int_flag(flag, value(), 0, loopvla::ThreadPool::kMaxThreads);
     else usage("unknown flag '" + flag + "'");
   }
-  if (a.inputs.empty() || a.output.empty()) usage("--inputs and -o are required");
+  if (a.serve_port >= 0) {
+    if (!a.inputs.empty() || !a.images.empty() || !a.instruction.empty() || !a.output.empty()) usage("--serve takes no --inputs, --image, --instruction or -o");
+    return a;
+  }
+  const bool words = !a.instruction.empty() || !a.images.empty();
+  if (words && !a.inputs.empty()) usage("give --inputs or --image/--instruction, not both");
+  if (!words && a.inputs.empty()) usage("--inputs (or --instruction with an --image per view) is required");
+  if (words && a.instruction.empty()) usage("--image needs --instruction");
+  if (a.output.empty()) usage("-o is required");
   return a;
 }
 
@@ -210,34 +239,94 @@ void print_trace(const std::map<std::string, HostTensor>& out) {
   std::printf("selected iteration %lld of %lld run\n", static_cast<long long>(selected->second.i64.at(0)), static_cast<long long>(n));
 }
 
+// --image/--instruction: the frames decoded as `loopvla run --image` decodes them, then the prompt
+// of the instruction (policy_set_instruction). `frames` holds the views' pixels.
+policy_inputs instruction_inputs(policy_handle* handle, const Args& args, [[maybe_unused]] std::vector<uint8_t>& frames) {
+  policy_inputs in{};
+#ifdef POLICY_VIEWS
+  if (args.images.size() != POLICY_VIEWS) {
+    throw InputError("the runtime takes " + std::to_string(POLICY_VIEWS) + " --image (one per view, in the model's order), got " + std::to_string(args.images.size()));
+  }
+#ifdef POLICY_WITH_IMAGE_FILES
+  frames.clear();
+  for (const std::string& path : args.images) {
+    const loopvla::RgbImage image = loopvla::read_image_file(path);
+    if (image.height != POLICY_FRAME_HEIGHT || image.width != POLICY_FRAME_WIDTH) {
+      throw InputError(path + " is " + std::to_string(image.width) + "x" + std::to_string(image.height) + "; the runtime was generated for " +
+                       std::to_string(POLICY_FRAME_WIDTH) + "x" + std::to_string(POLICY_FRAME_HEIGHT) + " frames (codegen --image-size)");
+    }
+    frames.insert(frames.end(), image.pixels.begin(), image.pixels.end());
+  }
+  in.frames = frames.data();
+  in.frame_height = POLICY_FRAME_HEIGHT;
+  in.frame_width = POLICY_FRAME_WIDTH;
+#else
+  throw InputError("--image: this policy program was built without libpng/libjpeg (Debian: libpng-dev libjpeg-dev; rebuild the project)");
+#endif
+#else
+  if (!args.images.empty()) throw InputError("--image: this runtime takes no camera frames (a model without a vision tower, or generated without a preprocessor config)");
+#endif
+  if (policy_set_instruction(handle, &in, args.instruction.c_str()) != 0) throw InputError(policy_last_error(handle));
+  return in;
+}
+
+// What `loopvla run --instruction` adds to the model's outputs: the prompt as tokenized and, for a
+// StarVLA policy, the selected chunk normalized and un-normalized (pipeline/policy_prompt.h).
+void add_instruction_outputs([[maybe_unused]] const policy_inputs& in, [[maybe_unused]] std::map<std::string, HostTensor>& tensors) {
+#ifdef POLICY_HAS_INSTRUCTION
+  tensors["input_ids"] = HostTensor::ints({in.seq_len}, std::vector<int64_t>(in.input_ids, in.input_ids + in.seq_len));
+#endif
+#ifdef POLICY_HAS_ACTION_STATISTICS
+  const HostTensor& action = tensors.at("action");
+  HostTensor unnormalized = action;
+  if (policy_unnormalize_actions(action.f32.data(), static_cast<int64_t>(action.f32.size()), unnormalized.f32.data()) != 0) {
+    throw InputError("action has shape " + loopvla::shape_string(action.shape) + ", not a multiple of the action dimension");
+  }
+  tensors["normalized_actions"] = action;
+  tensors["unnormalized_actions"] = std::move(unnormalized);
+#endif
+}
+
+int serve(policy_handle* handle, const policy_recipe& recipe, const Args& args, const std::string& weights) {
+#ifdef POLICY_WITH_SERVER
+  return loopvla::policy_program::serve_policy(handle, recipe, {args.host, static_cast<uint16_t>(args.serve_port), weights});
+#else
+  (void)handle, (void)recipe, (void)args, (void)weights;
+  throw InputError("--serve: this policy program was built without the server (Boost or msgpack-cxx was not found; Debian: libboost-dev libmsgpack-cxx-dev; rebuild the project)");
+#endif
+}
+
 int run(int argc, char** argv) {
   const Args args = parse(argc, argv);
   policy_recipe recipe = policy_default_recipe();
   char error[512] = "";
   if (!args.recipe.empty() && policy_parse_recipe(args.recipe.c_str(), &recipe, error, sizeof error) != 0) throw InputError(error);
-  auto inputs = loopvla::read_tensor_file(args.inputs);
-  complete_positions(inputs);
+  std::map<std::string, HostTensor> inputs;
   std::vector<uint8_t> frame_bytes;
-  const policy_inputs in = bind_inputs(inputs, frame_bytes);
+  policy_inputs in{};
+  if (!args.inputs.empty()) {  // the file is checked before the weights are opened
+    inputs = loopvla::read_tensor_file(args.inputs);
+    complete_positions(inputs);
+    in = bind_inputs(inputs, frame_bytes);
+  }
   const std::string weights = args.weights.empty() ? default_weights(argv[0]) : args.weights;
   const auto open_start = std::chrono::steady_clock::now();
-  policy_handle* handle = policy_open(weights.c_str(), args.threads, error, sizeof error);
-  if (handle == nullptr) throw InputError(error);
+  policy_handle* opened = policy_open(weights.c_str(), args.threads, error, sizeof error);
+  if (opened == nullptr) throw InputError(error);
+  const std::unique_ptr<policy_handle, void (*)(policy_handle*)> handle(opened, policy_close);
   const double open_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - open_start).count();
+  if (args.serve_port >= 0) return serve(handle.get(), recipe, args, weights);
+  if (!args.instruction.empty()) in = instruction_inputs(handle.get(), args, frame_bytes);
   policy_outputs out{};
   std::vector<double> step_ms;
   for (int i = 0; i < args.repeat; ++i) {
     const auto start = std::chrono::steady_clock::now();
-    if (policy_step(handle, &in, &recipe, &out) != 0) {
-      const std::string reason = policy_last_error(handle);
-      policy_close(handle);
-      throw InputError(reason);
-    }
+    if (policy_step(handle.get(), &in, &recipe, &out) != 0) throw InputError(policy_last_error(handle.get()));
     step_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
   }
-  const auto tensors = collect_outputs(out);
-  const int threads = policy_threads(handle);
-  policy_close(handle);
+  auto tensors = collect_outputs(out);
+  if (!args.instruction.empty()) add_instruction_outputs(in, tensors);
+  const int threads = policy_threads(handle.get());
   loopvla::write_tensor_file(args.output, tensors, {{"loopvla.source", "policy"}});
   if (args.trace) print_trace(tensors);
   std::sort(step_ms.begin(), step_ms.end());

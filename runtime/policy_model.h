@@ -20,6 +20,8 @@
 
 namespace loopvla::policy {
 
+struct InstructionState;  // runtime/policy_instruction.h
+
 inline constexpr size_t kArenaAlignment = 64;  // the memory plan's (passes/memory_plan.h)
 
 // Output dimensions known only after a step (TensorSpec::shape); inputs use kSeqLenDim alone.
@@ -83,6 +85,8 @@ struct policy_handle {
   loopvla::kernels::ExecContext context;  // the pool and the scratch, for the threaded kernels
   std::vector<float> decoded;   // quantized weights decoded at open
   loopvla::HaltingState halting;
+  // The tokenizer and the prompt's buffers (policy_set_instruction); null in runtimes without one.
+  std::shared_ptr<loopvla::policy::InstructionState> instruction;
   char error[512] = "";
 
  private:

@@ -83,7 +83,8 @@ set(LOOPVLA_RUNTIME_IO_SOURCES
   io/utf8.cpp
 )
 # Text to token ids (Qwen byte-level BPE) and the Qwen3-VL prompt. Needs PCRE2 and utf8proc, so
-# it is its own library (loopvla_tokenizer); generated projects do not compile it yet.
+# it is its own library (loopvla_tokenizer); generated projects of a model with a tokenizer
+# compile it into libpolicy.a with LOOPVLA_RUNTIME_INSTRUCTION_SOURCES.
 set(LOOPVLA_RUNTIME_TOKENIZER_SOURCES
   tokenizer/bpe.cpp
   tokenizer/byte_level.cpp
@@ -103,6 +104,15 @@ set(LOOPVLA_RUNTIME_TOKENIZER_HEADERS
   tokenizer/split_regex.h
   tokenizer/tokenizer.h
 )
+# policy_set_instruction (policy_instruction.h): compiled against one model's policy.h, only in
+# generated projects whose model carries a tokenizer.
+set(LOOPVLA_RUNTIME_INSTRUCTION_SOURCES
+  policy_instruction.cpp
+)
+# Image files (PNG/JPEG through libpng and libjpeg): the generated policy program's --image, when found.
+set(LOOPVLA_RUNTIME_IMAGE_FILE_SOURCES
+  preprocess/image_file.cpp
+)
 # The policy server (StarVLA's websocket protocol): loopvla_serve, needs Boost and msgpack-cxx
 # (serve/serve_dependencies.cmake finds them), so it is its own library, linked only by what serves.
 set(LOOPVLA_RUNTIME_SERVE_SOURCES
@@ -120,9 +130,13 @@ set(LOOPVLA_RUNTIME_SERVE_FILES ${LOOPVLA_RUNTIME_SERVE_SOURCES}
   serve/serve_handler.h
   serve/serve_dependencies.cmake
 )
-# The generated policy program's main (built only in generated projects).
+# The generated policy program's main (built only in generated projects); its --serve mode
+# (policy_serve.cpp) joins it where the server's dependencies are found.
 set(LOOPVLA_RUNTIME_PROGRAM_SOURCES
   policy_main.cpp
+)
+set(LOOPVLA_RUNTIME_PROGRAM_SERVE_SOURCES
+  policy_serve.cpp
 )
 set(LOOPVLA_RUNTIME_HEADERS
   dtype.h
@@ -143,7 +157,9 @@ set(LOOPVLA_RUNTIME_HEADERS
   mapped_file.h
   packed_weights.h
   policy_api.h
+  policy_instruction.h
   policy_model.h
+  policy_serve.h
   positions.h
   thread_pool.h
   io/atomic_file.h
@@ -153,6 +169,7 @@ set(LOOPVLA_RUNTIME_HEADERS
   io/tensor_io.h
   io/utf8.h
   preprocess/bicubic_antialias.h
+  preprocess/image_file.h
   preprocess/image_preprocess.h
   preprocess/rgb_image.h
   preprocess/smart_resize.h
@@ -164,4 +181,6 @@ set(LOOPVLA_RUNTIME_KERNELS ${LOOPVLA_RUNTIME_ISA_KERNELS} ${LOOPVLA_RUNTIME_POR
 # Everything a generated project copies, sources.cmake itself included.
 set(LOOPVLA_RUNTIME_ALL_FILES sources.cmake ${LOOPVLA_RUNTIME_KERNELS} ${LOOPVLA_RUNTIME_POLICY_SOURCES}
   ${LOOPVLA_RUNTIME_MODEL_API_SOURCES} ${LOOPVLA_RUNTIME_HOST_SOURCES} ${LOOPVLA_RUNTIME_IO_SOURCES} ${LOOPVLA_RUNTIME_PREPROCESS_SOURCES}
-  ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HEADERS})
+  ${LOOPVLA_RUNTIME_PROGRAM_SOURCES} ${LOOPVLA_RUNTIME_HEADERS}
+  ${LOOPVLA_RUNTIME_INSTRUCTION_SOURCES} ${LOOPVLA_RUNTIME_TOKENIZER_SOURCES} ${LOOPVLA_RUNTIME_TOKENIZER_HEADERS}
+  ${LOOPVLA_RUNTIME_IMAGE_FILE_SOURCES} ${LOOPVLA_RUNTIME_SERVE_FILES} ${LOOPVLA_RUNTIME_PROGRAM_SERVE_SOURCES})
