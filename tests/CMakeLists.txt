@@ -80,3 +80,8 @@ target_link_libraries(codegen_vision_test PRIVATE loopvla_test_util GTest::gtest
 target_compile_definitions(codegen_vision_test PRIVATE LOOPVLA_CODEGEN_WORK="${LOOPVLA_CODEGEN_WORK}")
 add_dependencies(codegen_vision_test loopvla)
 gtest_discover_tests(codegen_vision_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED codegen_projects)
+add_executable(codegen_starvla_test codegen_starvla_test.cpp)
+target_link_libraries(codegen_starvla_test PRIVATE loopvla_test_util GTest::gtest_main)
+target_compile_definitions(codegen_starvla_test PRIVATE LOOPVLA_CODEGEN_WORK="${LOOPVLA_CODEGEN_WORK}" LOOPVLA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(codegen_starvla_test loopvla)
+gtest_discover_tests(codegen_starvla_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED codegen_projects)

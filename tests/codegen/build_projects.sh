@@ -10,6 +10,9 @@
 #   --precision bf16 (its shapes are large enough that the kernels run threaded).
 # WORK/qwen2-rt:   the plain decoder of the tests/data/hf-tiny/qwen2 fixture (hidden states, logits).
 # WORK/vision-rt:  a tiny Qwen3-VL loop model with its vision tower for two views, taking camera frames.
+# WORK/starvla-rt: a tiny StarVLA LoopOFT run (tests/reference/make_starvla_run.py: L=3, N=8, f32
+#   .safetensors, stop threshold 0.2) converted and built with the model file's own assets: the
+#   tokenizer, 2 views of 224x224 frames, un-normalized actions (tests/codegen_starvla_test.cpp).
 # WORK/inputs.safetensors: random inputs for the bundled model.
 # WORK/alloc_check: tests/codegen/alloc_check.cpp linked against the bundled libpolicy.a;
 #   WORK/alloc_check_small against small-rt's, WORK/alloc_check_vision against vision-rt's (frames in).
@@ -54,9 +57,15 @@ EOF
 "$loopvla" convert vision-hf -o vision-loop.safetensors --anchor-layers 2 --loop-layers 1 --iterations 4 --image-grid 1x4x4,1x4x4 --seed 5 > /dev/null
 "$loopvla" build vision-loop.safetensors -o vision-rt --assets vision-hf --image-size 20x12 --views 2 --max-seq-len 64 > /dev/null
 
+# A StarVLA policy: its run, converted; built from the model file alone (assets and frame size in it).
+/usr/bin/python3 "$here/../reference/make_starvla_run.py" starvla --layers-per-block 3 --loops 8 --dtype f32 --format safetensors \
+  --stop-threshold 0.2 --seed 2 > /dev/null
+"$loopvla" convert starvla/run --base-model starvla/base -o starvla-policy.safetensors > /dev/null
+"$loopvla" build starvla-policy.safetensors -o starvla-rt > /dev/null
+
 # A saved input file for the tests that run the policy program directly (verify writes it).
 "$loopvla" verify bundled-opt.safetensors bundled-rt --random-inputs --seed 1 --seq-len 40 --save-inputs inputs.safetensors > /dev/null
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I small-rt "$here/alloc_check.cpp" small-rt/build/libpolicy.a -o alloc_check_small
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I vision-rt "$here/alloc_check.cpp" vision-rt/build/libpolicy.a -o alloc_check_vision
-echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt, vision-rt and the alloc checks in $work"
+echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt, vision-rt, starvla-rt and the alloc checks in $work"
