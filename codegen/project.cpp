@@ -39,18 +39,22 @@ std::string instruction_cmake() {
          "target_link_libraries(policy_library INTERFACE PkgConfig::POLICY_PCRE2 PkgConfig::POLICY_UTF8PROC)\n";
 }
 
-// What the policy program adds when the machine has it: --image (libpng and libjpeg, decoding as
-// `loopvla run --image` does) and --serve (Boost.Beast and msgpack-cxx). Without them the project
-// still builds, and the flags say what the program was built without.
-std::string optional_program_cmake() {
+// What the policy program adds when the model can use it and the machine has it: --image (a model
+// taking camera frames; libpng and libjpeg, decoding as `loopvla run --image` does) and --serve
+// (frames and an instruction; Boost.Beast and msgpack-cxx). Without them the project still
+// builds, and the flags say what the program was built without.
+std::string image_file_cmake() {
   return "\n# policy --image: PNG and JPEG files decoded as `loopvla run --image` decodes them.\n"
          "find_package(PNG QUIET)\nfind_package(JPEG QUIET)\n"
          "if(PNG_FOUND AND JPEG_FOUND)\n"
          "  target_sources(policy PRIVATE runtime/preprocess/image_file.cpp)\n"
          "  target_link_libraries(policy PRIVATE PNG::PNG JPEG::JPEG)\n"
          "  target_compile_definitions(policy PRIVATE POLICY_WITH_IMAGE_FILES=1)\n"
-         "else()\n  message(STATUS \"policy --image: libpng or libjpeg not found, built without it\")\nendif()\n"
-         "\n# policy --serve: StarVLA's websocket policy server, when Boost and msgpack-cxx are found.\n"
+         "else()\n  message(STATUS \"policy --image: libpng or libjpeg not found, built without it\")\nendif()\n";
+}
+
+std::string server_cmake() {
+  return "\n# policy --serve: StarVLA's websocket policy server, when Boost and msgpack-cxx are found.\n"
          "set(LOOPVLA_SERVE_OPTIONAL ON)\n"
          "include(runtime/serve/serve_dependencies.cmake)\n"
          "if(LOOPVLA_SERVE_FOUND)\n"
@@ -70,7 +74,7 @@ std::string optional_program_cmake() {
 
 // The project's CMakeLists.txt. Kernel options are those of the loopvla build that wrote it (same
 // compiler + same options = the same bits as `loopvla run`).
-std::string cmake_lists(bool instruction) {
+std::string cmake_lists(bool instruction, bool frames) {
   std::ostringstream c;
   c << "# " << kGeneratedMark << ": builds libpolicy.a (C API in policy.h) and the policy program.\n"
     << "cmake_minimum_required(VERSION 3.16)\nproject(policy CXX)\n\n"
@@ -105,7 +109,8 @@ std::string cmake_lists(bool instruction) {
     << "target_link_libraries(policy PRIVATE policy_library nlohmann_json::nlohmann_json Threads::Threads)\n"
     << "target_link_options(policy PRIVATE -s)\n";
   if (instruction) c << instruction_cmake();
-  c << optional_program_cmake();
+  if (frames) c << image_file_cmake();
+  if (frames && instruction) c << server_cmake();
   return c.str();
 }
 
@@ -182,7 +187,7 @@ CodegenReport generate_project(Graph& graph, const std::string& dir, const Codeg
   try {
     write_file(partial / "model.cpp", sources.model_cpp);
     write_file(partial / "policy.h", sources.policy_h);
-    write_file(partial / "CMakeLists.txt", cmake_lists(options.instruction.has_value()));
+    write_file(partial / "CMakeLists.txt", cmake_lists(options.instruction.has_value(), options.frames.has_value()));
     if (options.instruction) {
       write_file(partial / "instruction.cpp", instruction_source(graph, *options.instruction, instruction_merge(graph, options)));
       // Beside weights.bin, verbatim: policy_open reads it (a file rather than a section of

@@ -292,7 +292,8 @@ int serve(policy_handle* handle, const policy_recipe& recipe, const Args& args, 
   return loopvla::policy_program::serve_policy(handle, recipe, {args.host, static_cast<uint16_t>(args.serve_port), weights});
 #else
   (void)handle, (void)recipe, (void)args, (void)weights;
-  throw InputError("--serve: this policy program was built without the server (Boost or msgpack-cxx was not found; Debian: libboost-dev libmsgpack-cxx-dev; rebuild the project)");
+  throw InputError("--serve: this policy program was built without the server (it is built for models that take camera frames and an instruction, "
+                   "where Boost and msgpack-cxx are found; Debian: libboost-dev libmsgpack-cxx-dev)");
 #endif
 }
 
