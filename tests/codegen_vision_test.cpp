@@ -122,9 +122,13 @@ TEST(CodegenVision, FrameFlagsThatDoNotFitTheTowerAreNamedErrors) {
   const auto views = run_cli(base + " --views 3");
   EXPECT_EQ(views.exit_code, 2);
   EXPECT_NE(views.output.find("--views 3: the model's vision tower was converted for 2 image(s)"), std::string::npos) << views.output;
-  const auto no_assets = run_cli("codegen " + work("vision-loop.safetensors") + " -o " + dir.file("rt") + " --image-size 16x16");
+  // Without --assets the model file's own preprocessor_config.json (convert carried it) is used;
+  // a model with none (bundled: synth writes none) and frame flags is a named error.
+  const auto own_assets = run_cli("codegen " + work("vision-loop.safetensors") + " -o " + dir.file("own") + " --image-size 16x16");
+  EXPECT_EQ(own_assets.exit_code, 0) << own_assets.output;
+  const auto no_assets = run_cli("codegen " + work("bundled-opt.safetensors") + " -o " + dir.file("rt") + " --image-size 16x16");
   EXPECT_EQ(no_assets.exit_code, 2);
-  EXPECT_NE(no_assets.output.find("need --assets DIR"), std::string::npos) << no_assets.output;
+  EXPECT_NE(no_assets.output.find("need the model's preprocessor_config.json"), std::string::npos) << no_assets.output;
   const auto no_tower = run_cli("codegen " + work("bundled-opt.safetensors") + " -o " + dir.file("rt") + " --assets " + work("vision-hf") + " --image-size 16x16");
   EXPECT_EQ(no_tower.exit_code, 2);
   EXPECT_NE(no_tower.output.find("has no vision tower"), std::string::npos) << no_tower.output;
