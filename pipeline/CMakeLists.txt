@@ -3,7 +3,7 @@
 add_library(loopvla_pipeline
   client_resize.cpp
   convert.cpp
-  image_file.cpp
+  ${PROJECT_SOURCE_DIR}/runtime/preprocess/image_file.cpp  # the generated runtime's own, one decoder for both
   inspect.cpp
   optimize.cpp
   policy_prompt.cpp

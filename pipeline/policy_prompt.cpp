@@ -5,7 +5,7 @@
 
 #include "graph/rewrite.h"
 #include "importer/json_file.h"
-#include "pipeline/image_file.h"
+#include "runtime/preprocess/image_file.h"
 #include "pipeline/preprocess.h"
 #include "runtime/io/safetensors.h"
 #include "runtime/io/tensor_io.h"

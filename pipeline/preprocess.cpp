@@ -6,7 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "pipeline/image_file.h"
+#include "runtime/preprocess/image_file.h"
 #include "runtime/error.h"
 #include "runtime/io/tensor_io.h"
 

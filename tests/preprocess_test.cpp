@@ -14,7 +14,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "pipeline/client_resize.h"
-#include "pipeline/image_file.h"
+#include "runtime/preprocess/image_file.h"
 #include "pipeline/policy_prompt.h"
 #include "pipeline/convert.h"
 #include "pipeline/synth.h"
