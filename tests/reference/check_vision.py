@@ -4,7 +4,8 @@ PyTorch float64 reference (vision_reference.py).
 Error measure: max |loopvla - reference| / max |reference| per tensor. Tolerances: image_embeds and
 deepstack_embeds 1e-4 (F32 checkpoint), 1e-3 (BF16 weights; both sides read the same BF16 values,
 loopvla computes in f32); logits the same. Cases: a non-square image (grid 1x4x6), two images of
-different shapes in either order, a text-only prompt on the same checkpoint, F32 and BF16; the
+different shapes in either order, a text-only prompt on the same checkpoint, F32 and BF16, an untied
+lm_head with one key/value head (MQA); the
 identity conversion with images bit-identical to the source; named errors with no output file.
 """
 import argparse
@@ -27,12 +28,39 @@ def max_rel(a, b):
     return float(np.max(np.abs(np.asarray(a, dtype=np.float64) - b)) / np.max(np.abs(b)))
 
 
+def make_untied_mqa(model, out, seed):
+    """The synth checkpoint with one key/value head (MQA: the first head's k/v rows kept) and an untied
+    lm_head of its own random values."""
+    import json
+    import shutil
+    shutil.rmtree(out, ignore_errors=True)
+    os.makedirs(out)
+    with open(os.path.join(model, "config.json")) as f:
+        config = json.load(f)
+    text = config["text_config"]
+    head_dim = text.get("head_dim", text["hidden_size"] // text["num_attention_heads"])
+    text["num_key_value_heads"] = 1
+    config["tie_word_embeddings"] = text["tie_word_embeddings"] = False
+    tensors, _ = safetensors_np.read(os.path.join(model, "model.safetensors"))
+    for name in list(tensors):
+        if name.endswith(("self_attn.k_proj.weight", "self_attn.v_proj.weight", "self_attn.k_proj.bias", "self_attn.v_proj.bias")):
+            tensors[name] = np.ascontiguousarray(tensors[name][:head_dim])
+    embed = tensors["model.language_model.embed_tokens.weight"]
+    tensors["lm_head.weight"] = np.random.default_rng(seed).standard_normal(embed.shape).astype(embed.dtype) * 0.05
+    safetensors_np.write(os.path.join(out, "model.safetensors"), tensors)
+    with open(os.path.join(out, "config.json"), "w") as f:
+        json.dump(config, f)
+
+
 class Case:
-    def __init__(self, loopvla, work, dtype, seed):
+    def __init__(self, loopvla, work, dtype, seed, variant=""):
         self.loopvla, self.work, self.dtype = loopvla, work, dtype
         self.model = os.path.join(work, f"tiny-vl-{dtype}")
         subprocess.run([loopvla, "synth", "--preset", "tiny", "--arch", "qwen3-vl", "--dtype", dtype, "--seed", str(seed),
                         "-o", self.model], check=True, stdout=subprocess.DEVNULL)
+        if variant == "untied-mqa":
+            make_untied_mqa(self.model, self.model + "-untied-mqa", seed)
+            self.model += "-untied-mqa"
         self.config, self.weights = ref.load(self.model)
         self.rng = np.random.default_rng(seed)
         vc = self.config["vision_config"]
@@ -149,6 +177,9 @@ def main():
         if dtype == "f32":
             results.append(check_identity_conversion(case, pair[1], pair[2]))
             results.append(check_errors(case, pair[2], args.loopvla, args.work))
+    # Untied lm_head and one key/value head (MQA), with two images.
+    variant = Case(args.loopvla, args.work, "f32", 3, variant="untied-mqa")
+    results.append(variant.check_images("untied-mqa-AB", [GRID_A, GRID_B])[0])
     print(f"{sum(results)} passed, {len(results) - sum(results)} failed")
     return 0 if all(results) else 1
 
