@@ -153,6 +153,7 @@ def check_run(name, work):
 
 def check_named_error(work, top):
     broken = os.path.join(work, "broken")
+    shutil.rmtree(broken, ignore_errors=True)  # a previous run's, when --work is kept
     shutil.copytree(os.path.join(top, "run"), broken, ignore=shutil.ignore_patterns("*.pt", "*.safetensors"))
     out = os.path.join(work, "broken-out.safetensors")
     images = [os.path.join(top, "images", n) for n in ("primary.png", "wrist.png")]
