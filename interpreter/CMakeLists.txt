@@ -1,6 +1,7 @@
 # The one IR-aware part of the runtime side: executes a graph on the runtime kernels, and
 # completes the inputs a user need not give.
 add_library(loopvla_interpreter
+  bf16_weights.cpp
   interpreter.cpp
   kernel_params.cpp
   model_inputs.cpp

@@ -12,6 +12,7 @@
 #include "graph/ops.h"
 #include "graph/rewrite.h"
 #include "graph/type_rules.h"
+#include "interpreter/bf16_weights.h"
 #include "interpreter/kernel_params.h"
 #include "runtime/error.h"
 #include "runtime/halting.h"
@@ -63,17 +64,25 @@ Interpreter::Interpreter(const Graph& graph, int threads)
   for (ValueId id : graph.top()) {
     if (graph.node(id).kind == OpKind::kDequantize) folded_[id] = dequantize_weight(graph, graph.node(id));
   }
-  // bf16: the BF16 weights of linears packed from their bits; those used by nothing else are never
+  // The BF16 weights of linears packed from their bits (bf16 compute: for the bf16 GEMM; f32: for
+  // the f32 GEMM, widened as loaded); BF16 weights used by nothing else but embeddings are never
   // converted to f32 (a BF16 checkpoint is held at its own size).
+  if (bf16_precision(graph)) {
+    pack_bf16_linear_weights(graph.top());
+  } else {
+    pack_bf16_value_weights();
+  }
   std::set<std::string> needs_f32;
-  if (bf16_precision(graph)) pack_bf16_linear_weights(graph.top());
   for_each_operand(graph, graph.top(), [&](const Node& user, size_t index, ValueId op) {
     const Node& w = graph.node(op);
-    if (w.kind == OpKind::kWeight && !(index == 1 && is_projection(user) && packed_bf16_.count(op))) needs_f32.insert(attr_string(w, "name"));
+    if (w.kind != OpKind::kWeight) return;
+    const bool packed = index == 1 && is_projection(user) && (packed_bf16_.count(op) || packed_bf16_values_.count(op));
+    const bool gathered = index == 0 && user.kind == OpKind::kEmbed && graph.find_weight(attr_string(w, "name"))->dtype == DType::kBF16;
+    if (!packed && !gathered) needs_f32.insert(attr_string(w, "name"));
   });
   for (const auto& [name, ref] : graph.weights()) {
     if (!is_float_dtype(ref.dtype)) continue;  // quantized payloads are read raw by dequantize
-    if (ref.dtype == DType::kBF16 && !packed_bf16_.empty() && !needs_f32.count(name)) continue;
+    if (ref.dtype == DType::kBF16 && !needs_f32.count(name)) continue;
     Weight w;
     const std::span<const std::byte> bytes = resident_bytes(ref);
     const bool aligned = reinterpret_cast<uintptr_t>(bytes.data()) % alignof(float) == 0;
@@ -102,7 +111,7 @@ void Interpreter::pack_linear_weights() {
     const int weight_operand = op_info(n.kind).weight_operand;
     if (weight_operand < 0) return;
     const ValueId w = n.operands[static_cast<size_t>(weight_operand)];
-    if (packed_bf16_.count(w)) return;
+    if (packed_bf16_.count(w) || packed_bf16_values_.count(w)) return;
     if (graph_.node(w).kind == OpKind::kDequantize) return pack_quantized_linear(w);
     const float* plain = constant_floats(w);
     if (plain == nullptr || packed_.count(w)) return;
@@ -148,6 +157,20 @@ void Interpreter::pack_bf16_linear_weights(const std::vector<ValueId>& block) {
     packed.resize(static_cast<size_t>(kernels::packed_bf16_linear_elements(ref.shape[0], ref.shape[1])));
     kernels::pack_bf16_linear_weights(bits.data(), ref.shape[0], ref.shape[1], packed.data());
   }
+}
+
+// Precision f32: every BF16 weight constant a projection multiplies by, packed once as bf16 in the
+// f32 GEMM's layout (read from the file, in parallel on the pool).
+void Interpreter::pack_bf16_value_weights() {
+  for_each_node(graph_, [&](ValueId id) {
+    const Node& n = graph_.node(id);
+    if (!is_projection(n)) return;
+    const ValueId w = n.operands[1];
+    const Node& weight = graph_.node(w);
+    if (weight.kind != OpKind::kWeight || packed_bf16_values_.count(w)) return;
+    const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
+    if (ref.dtype == DType::kBF16) packed_bf16_values_[w] = pack_bf16_values(ref, pool_.get());
+  });
 }
 
 // One run: value storage, the bound sequence length, and the marks collected.
@@ -210,6 +233,11 @@ class Execution {
     if (const auto it = in_.packed_bf16_.find(id); it != in_.packed_bf16_.end()) {
       kernels::LinearWeights w;
       w.bf16 = it->second.data();
+      return w;
+    }
+    if (const auto it = in_.packed_bf16_values_.find(id); it != in_.packed_bf16_values_.end()) {
+      kernels::LinearWeights w;
+      w.packed_bf16_values = it->second.data();
       return w;
     }
     if (const auto it = in_.packed_.find(id); it != in_.packed_.end()) return {floats(id), it->second.data()};
@@ -419,6 +447,11 @@ class Execution {
       throw InputError("token id " + std::to_string(ids.i64[static_cast<size_t>(bad)]) + " at position " + std::to_string(bad) + " is outside the vocabulary of " + std::to_string(vocab));
     }
     HostTensor& y = fresh(id);
+    const Node& table = g_.node(n.operands[0]);
+    const WeightRef* bf16_table = table.kind == OpKind::kWeight ? g_.find_weight(attr_string(table, "name")) : nullptr;
+    if (bf16_table != nullptr && bf16_table->dtype == DType::kBF16) {
+      return gather_bf16_rows(*bf16_table, ids.i64.data(), static_cast<int64_t>(ids.i64.size()), y.f32.data());  // held as bf16
+    }
     kernels::embed(floats(n.operands[0]), y.shape.back(), ids.i64.data(), static_cast<int64_t>(ids.i64.size()), y.f32.data());
   }
 

@@ -27,9 +27,13 @@ struct RunOptions {
 class Interpreter {
  public:
   // Weights are converted to f32 once here (F32 weights that are aligned are used in place),
-  // except, when the graph's `precision` attribute is "bf16", the BF16 weights of linears, which
-  // are packed once in the bf16 GEMM's layout and never expanded. The kernels run on a pool of
-  // `threads` threads made here (0: the online cores); outputs do not depend on the count.
+  // except BF16 ones that only linears and embeddings read, which are never expanded: linears'
+  // are packed once, as bf16 bits, in the bf16 GEMM's layout when the graph's `precision`
+  // attribute is "bf16", else in the f32 GEMM's layout, which widens them as it loads them (the
+  // same f32 math, bit for bit, at half the memory); embedding rows are widened when gathered.
+  // Packing reads the file with pread, so the mapping's pages are not made resident by it. The
+  // kernels run on a pool of `threads` threads made here (0: the online cores); outputs do not
+  // depend on the count.
   explicit Interpreter(const Graph& graph, int threads = 0);
 
   // Inputs by name (every graph input must be given, with the declared dtype and a shape that
@@ -56,6 +60,7 @@ class Interpreter {
   std::map<ValueId, std::vector<float>> folded_;  // constants computed at load (dequantized weights)
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
   std::map<ValueId, std::vector<uint16_t>> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
+  std::map<ValueId, std::vector<uint16_t>> packed_bf16_values_;  // precision f32: BF16 linear weights, pack_linear_bf16_values layout
   // Quantized linear weights kept quantized (kernels::pack_quantized_linear), run on the int8 GEMM.
   struct QuantizedLinear {
     std::vector<uint8_t> codes;
@@ -68,6 +73,7 @@ class Interpreter {
   const float* constant_floats(ValueId id) const;  // null for computed values
   void pack_linear_weights();
   void pack_bf16_linear_weights(const std::vector<ValueId>& block);
+  void pack_bf16_value_weights();
   void pack_quantized_linear(ValueId id);
 
   friend class Execution;

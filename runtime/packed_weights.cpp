@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstring>
 #include <sstream>
+#include <vector>
 
 #include "runtime/error.h"
 #include "runtime/mapped_file.h"
@@ -104,9 +105,21 @@ PackedWeights::PackedWeights(const std::string& path, uint64_t expected_layout_h
     throw InputError(where + "header says " + std::to_string(payload_bytes_) + " payload bytes, the file has " +
                      std::to_string(bytes.size() - kPackedWeightsHeaderBytes) + " (truncated or padded)");
   }
+  for (uint64_t i = 40; i < kPackedWeightsHeaderBytes; ++i) {
+    if (h[i] != std::byte{0}) throw InputError(where + "header byte " + std::to_string(i) + " is not zero (reserved): the header is corrupt");
+  }
   payload_ = h + kPackedWeightsHeaderBytes;
-  const uint64_t want = read_u64(h + 32), got = packed_weights_checksum(payload_, payload_bytes_);
-  if (want != got) throw InputError(where + "checksum mismatch (header " + hex(want) + ", payload " + hex(got) + "): the file is corrupt");
+  checksum_ = read_u64(h + 32);
+}
+
+void PackedWeights::verify_payload() const {
+  PackedChecksum sum;
+  std::vector<std::byte> buffer(size_t{4} << 20);
+  file_->stream(kPackedWeightsHeaderBytes, payload_bytes_, buffer, [&](std::span<const std::byte> chunk) { sum.update(chunk.data(), chunk.size()); });
+  const uint64_t got = sum.finish();
+  if (got != checksum_) {
+    throw InputError("weights file " + file_->path() + ": checksum mismatch (header " + hex(checksum_) + ", payload " + hex(got) + "): the file is corrupt");
+  }
 }
 
 PackedWeights::~PackedWeights() = default;

@@ -18,6 +18,18 @@
 //
 // Versions: 1 (f32 and quantized entries only); 2 adds bf16 linear panels, and the runtime's
 // threaded kernels. A file of another version is refused by name: regenerate it with the code.
+//
+// Integrity, and what open costs: opening checks the header only (magic, version, header size,
+// layout hash, payload size against the file's, reserved bytes zero), which takes microseconds
+// whatever the model's size, and leaves the payload unread: its pages come in as the first step
+// touches them. The payload checksum is checked on demand (verify_payload; the C API's
+// policy_verify_weights; `policy --check-weights`), one sequential pass over the file (about a
+// second per 2 GB from the page cache here). The trade-off: a payload corrupted on disk after
+// `loopvla build` is not noticed by open itself — a step would compute with the damaged weights —
+// so a deployment verifies once where integrity matters (after installing weights.bin, at boot,
+// or on a background thread beside the control loop: verification only reads the file).
+// Checking every byte at open cost 3.8-4.6 s on the 2.26 GB Qwen3-VL-2B 3x8 runtime: most of it
+// the page faults of touching a mapping, which the step pays later anyway, lazily.
 #pragma once
 
 #include <cstddef>
@@ -34,9 +46,8 @@ inline constexpr uint32_t kPackedWeightsVersion = 2;
 inline constexpr uint64_t kPackedWeightsHeaderBytes = 64;
 inline constexpr uint64_t kPackedWeightsAlignment = 64;
 
-// A 64-bit checksum of a byte stream (four interleaved multiply-xorshift lanes over 8-byte words:
-// it runs at memory speed, so open can afford to check every byte). Fed in pieces or at once, the
-// same bytes give the same value.
+// A 64-bit checksum of a byte stream (four interleaved multiply-xorshift lanes over 8-byte words,
+// at memory speed). Fed in pieces or at once, the same bytes give the same value.
 class PackedChecksum {
  public:
   void update(const std::byte* data, size_t size);
@@ -57,8 +68,9 @@ void packed_weights_header(uint64_t layout_hash, uint64_t payload_bytes, uint64_
 
 class PackedWeights {
  public:
-  // Maps `path` and checks magic, version, sizes, layout hash and checksum. Throws InputError
-  // naming the path and the field that does not match.
+  // Maps `path` and checks the header: magic, version, sizes, layout hash, reserved bytes (not the
+  // payload checksum: verify_payload). Throws InputError naming the path and the field that does
+  // not match. Never reads the payload.
   PackedWeights(const std::string& path, uint64_t expected_layout_hash);
   ~PackedWeights();
   PackedWeights(const PackedWeights&) = delete;
@@ -67,10 +79,16 @@ class PackedWeights {
   const std::byte* payload() const { return payload_; }
   uint64_t payload_bytes() const { return payload_bytes_; }
 
+  // Recomputes the payload's checksum, reading the file once with pread (the mapping's page
+  // tables stay as they are), and throws InputError "... checksum mismatch ...: the file is
+  // corrupt" naming the path when it differs from the header's. Safe beside readers of payload().
+  void verify_payload() const;
+
  private:
   std::unique_ptr<MappedFile> file_;
   const std::byte* payload_ = nullptr;
   uint64_t payload_bytes_ = 0;
+  uint64_t checksum_ = 0;  // the header's
 };
 
 }  // namespace loopvla

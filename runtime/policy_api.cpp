@@ -146,6 +146,20 @@ policy_handle* policy_open(const char* weights_path, int threads, char* error, s
   }
 }
 
+int policy_verify_weights(const policy_handle* h, char* error, size_t error_size) {
+  if (h == nullptr) {
+    loopvla::policy::copy_error("policy_verify_weights: the handle must not be null", error, error_size);
+    return 1;
+  }
+  try {
+    h->file.verify_payload();
+    return 0;
+  } catch (const std::exception& e) {
+    loopvla::policy::copy_error(e.what(), error, error_size);
+    return 1;
+  }
+}
+
 int policy_step(policy_handle* h, const policy_inputs* in, const policy_recipe* recipe, policy_outputs* out) {
   if (h == nullptr) return 1;
   if (in == nullptr || out == nullptr) return h->fail("policy_step: inputs and outputs must not be null");

@@ -32,11 +32,18 @@ typedef struct policy_recipe {
   double theta;            /* adaptive:theta, (0, 1]; remaining:tau, [0, 1] */
 } policy_recipe;
 
-/* Maps the packed weights file, checks its header, layout and checksum, and starts the kernels'
- * thread pool: `threads` threads (the caller's one included), 0 for the CPUs this process may run
- * on (its affinity mask). Outputs do not depend on the thread count. NULL on failure, the reason
- * in error (error_size > 0). */
+/* Maps the packed weights file, checks its header (magic, version, layout, sizes) and starts the
+ * kernels' thread pool: `threads` threads (the caller's one included), 0 for the CPUs this process
+ * may run on (its affinity mask). Outputs do not depend on the thread count. NULL on failure, the
+ * reason in error (error_size > 0). The payload is neither read nor copied here (open takes
+ * milliseconds at any model size): its checksum is policy_verify_weights' job. */
 policy_handle* policy_open(const char* weights_path, int threads, char* error, size_t error_size);
+/* Reads the whole weights payload once and compares its checksum with the header's: 0 when they
+ * agree, else non-zero with the reason in error ("... checksum mismatch ...: the file is
+ * corrupt"). Open does not do this (it would cost a pass over the file, ~1 s per 2 GB); call it
+ * once where integrity matters — after installing weights.bin, at boot, or on another thread
+ * while steps run (it only reads the file; it does not use the handle's pool). */
+int policy_verify_weights(const policy_handle* handle, char* error, size_t error_size);
 /* The thread count the handle's kernels run on (0 for a NULL handle). */
 int policy_threads(const policy_handle* handle);
 /* One control step: 0 on success, else non-zero and policy_last_error says why. recipe NULL: the

@@ -4,11 +4,14 @@
 // `loopvla run` uses.
 //
 //   policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace]
-//          [--repeat N] [--threads N]
+//          [--repeat N] [--threads N] [--check-weights]
+//   policy --check-weights [--weights FILE]
 //
 // --weights defaults to $POLICY_WEIGHTS, else weights.bin beside the program or one folder up.
 // --threads: the kernels' threads (default 0: the CPUs this process may run on); the outputs do
 // not depend on it.
+// --check-weights: also verify the weights payload's checksum after open (policy_verify_weights;
+// open itself checks the header only); alone, only that. A corrupt file is an error (exit 2).
 // position_ids, when the model takes them and the file lacks them, are computed as `loopvla run`
 // does (0..S-1, or M-RoPE ids from the image placeholders and image_grid_thw).
 // A vision model takes camera frames `frames` (U8 [views, height, width, 3], RGB) preprocessed
@@ -40,12 +43,15 @@ using loopvla::InputError;
 struct Args {
   std::string inputs, output, weights, recipe;
   bool trace = false;
+  bool check_weights = false;
   int repeat = 1;
   int threads = 0;
 };
 
 [[noreturn]] void usage(const std::string& problem) {
-  throw InputError(problem + "\nusage: policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N] [--threads N]");
+  throw InputError(problem +
+                   "\nusage: policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N] [--threads N] "
+                   "[--check-weights]\n       policy --check-weights [--weights FILE]");
 }
 
 // A whole decimal number within [low, high], or a usage error naming the flag.
@@ -76,11 +82,13 @@ Args parse(int argc, char** argv) {
     else if (flag == "--weights") a.weights = value();
     else if (flag == "--recipe") a.recipe = value();
     else if (flag == "--trace") a.trace = true;
+    else if (flag == "--check-weights") a.check_weights = true;
     else if (flag == "--repeat") a.repeat = int_flag(flag, value(), 1, 1000000);
     else if (flag == "--threads") a.threads = int_flag(flag, value(), 0, loopvla::ThreadPool::kMaxThreads);
     else usage("unknown flag '" + flag + "'");
   }
-  if (a.inputs.empty() || a.output.empty()) usage("--inputs and -o are required");
+  const bool check_only = a.check_weights && a.inputs.empty() && a.output.empty();
+  if (!check_only && (a.inputs.empty() || a.output.empty())) usage("--inputs and -o are required");
   return a;
 }
 
@@ -210,8 +218,32 @@ void print_trace(const std::map<std::string, HostTensor>& out) {
   std::printf("selected iteration %lld of %lld run\n", static_cast<long long>(selected->second.i64.at(0)), static_cast<long long>(n));
 }
 
+// policy_verify_weights on an open handle; InputError (the handle closed) when the payload is bad.
+double verify_weights(policy_handle* handle) {
+  char error[512] = "";
+  const auto start = std::chrono::steady_clock::now();
+  if (policy_verify_weights(handle, error, sizeof error) != 0) {
+    policy_close(handle);
+    throw InputError(error);
+  }
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+// --check-weights without inputs: open, verify, report.
+int check_weights_only(const Args& args, const char* argv0) {
+  const std::string weights = args.weights.empty() ? default_weights(argv0) : args.weights;
+  char error[512] = "";
+  policy_handle* handle = policy_open(weights.c_str(), args.threads, error, sizeof error);
+  if (handle == nullptr) throw InputError(error);
+  const double ms = verify_weights(handle);
+  policy_close(handle);
+  std::printf("%s: checksum ok (%.2f ms)\n", weights.c_str(), ms);
+  return 0;
+}
+
 int run(int argc, char** argv) {
   const Args args = parse(argc, argv);
+  if (args.check_weights && args.inputs.empty()) return check_weights_only(args, argv[0]);
   policy_recipe recipe = policy_default_recipe();
   char error[512] = "";
   if (!args.recipe.empty() && policy_parse_recipe(args.recipe.c_str(), &recipe, error, sizeof error) != 0) throw InputError(error);
@@ -224,6 +256,7 @@ int run(int argc, char** argv) {
   policy_handle* handle = policy_open(weights.c_str(), args.threads, error, sizeof error);
   if (handle == nullptr) throw InputError(error);
   const double open_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - open_start).count();
+  const double check_ms = args.check_weights ? verify_weights(handle) : 0.0;
   policy_outputs out{};
   std::vector<double> step_ms;
   for (int i = 0; i < args.repeat; ++i) {
@@ -241,8 +274,10 @@ int run(int argc, char** argv) {
   loopvla::write_tensor_file(args.output, tensors, {{"loopvla.source", "policy"}});
   if (args.trace) print_trace(tensors);
   std::sort(step_ms.begin(), step_ms.end());
-  std::printf("wrote %s (%zu tensors); open %.2f ms, step %.2f ms (median of %d, %d threads)\n", args.output.c_str(), tensors.size(), open_ms,
+  std::printf("wrote %s (%zu tensors); open %.2f ms, step %.2f ms (median of %d, %d threads)", args.output.c_str(), tensors.size(), open_ms,
               step_ms[step_ms.size() / 2], args.repeat, threads);
+  if (args.check_weights) std::printf("; weights checksum ok (%.2f ms)", check_ms);
+  std::printf("\n");
   return 0;
 }
 

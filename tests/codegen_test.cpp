@@ -182,19 +182,41 @@ TEST(Codegen, PolicyProgramWritesRunsSchemaAndTraces) {
 }
 
 // A copy of the bundled weights with `edit` applied, and what the policy program says about it.
-test::CommandResult policy_with_weights(const std::function<void(std::vector<uint8_t>&)>& edit) {
+// `flags` after the weights; with `inputs`, also the step's inputs and an output in the scratch folder.
+test::CommandResult policy_with_weights(const std::function<void(std::vector<uint8_t>&)>& edit, const std::string& flags = "", bool inputs = true,
+                                        bool* wrote_output = nullptr) {
   test::ScratchDir dir;
   auto bytes = test::read_bytes(work("bundled-rt/weights.bin"));
   edit(bytes);
   test::write_bytes(dir.file("weights.bin"), bytes);
-  return run_command(work("bundled-rt/build/policy") + " --weights " + dir.file("weights.bin") + " --inputs " + work("inputs.safetensors") + " -o " +
-                     dir.file("out.safetensors"));
+  const std::string step = inputs ? " --inputs " + work("inputs.safetensors") + " -o " + dir.file("out.safetensors") : "";
+  test::CommandResult result = run_command(work("bundled-rt/build/policy") + " --weights " + dir.file("weights.bin") + flags + step);
+  if (wrote_output != nullptr) *wrote_output = std::filesystem::exists(dir.file("out.safetensors"));
+  return result;
 }
 
+// Open checks the header only (open stays fast at any size); a payload byte flipped is found by
+// --check-weights (policy_verify_weights), with or without a step, and then nothing is written.
 TEST(Codegen, PolicyRefusesBadWeightsFiles) {
-  const auto flipped = policy_with_weights([](std::vector<uint8_t>& b) { b[b.size() / 2] ^= 0x40; });
+  const auto flip = [](std::vector<uint8_t>& b) { b[b.size() / 2] ^= 0x40; };
+  bool wrote = true;
+  const auto flipped = policy_with_weights(flip, " --check-weights", true, &wrote);
   EXPECT_EQ(flipped.exit_code, 2) << flipped.output;
   EXPECT_NE(flipped.output.find("checksum mismatch"), std::string::npos) << flipped.output;
+  EXPECT_NE(flipped.output.find("the file is corrupt"), std::string::npos) << flipped.output;
+  EXPECT_FALSE(wrote);
+  const auto flipped_alone = policy_with_weights(flip, " --check-weights", false);
+  EXPECT_EQ(flipped_alone.exit_code, 2) << flipped_alone.output;
+  EXPECT_NE(flipped_alone.output.find("checksum mismatch"), std::string::npos) << flipped_alone.output;
+  const auto intact = policy_with_weights([](std::vector<uint8_t>&) {}, " --check-weights", false);
+  EXPECT_EQ(intact.exit_code, 0) << intact.output;
+  EXPECT_NE(intact.output.find("checksum ok"), std::string::npos) << intact.output;
+  const auto intact_step = policy_with_weights([](std::vector<uint8_t>&) {}, " --check-weights");
+  EXPECT_EQ(intact_step.exit_code, 0) << intact_step.output;
+  EXPECT_NE(intact_step.output.find("weights checksum ok"), std::string::npos) << intact_step.output;
+  const auto reserved = policy_with_weights([](std::vector<uint8_t>& b) { b[50] = 1; });
+  EXPECT_EQ(reserved.exit_code, 2);
+  EXPECT_NE(reserved.output.find("header byte 50 is not zero"), std::string::npos) << reserved.output;
   const auto truncated = policy_with_weights([](std::vector<uint8_t>& b) { b.erase(b.end() - 100, b.end()); });
   EXPECT_EQ(truncated.exit_code, 2);
   EXPECT_NE(truncated.output.find("truncated"), std::string::npos) << truncated.output;

@@ -7,12 +7,14 @@
 //   - names: unknown values and paths the CPU lacks are named errors; the CLI exits 2.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <iterator>
 #include <vector>
 
+#include "runtime/dtype.h"
 #include "runtime/error.h"
 #include "runtime/kernels.h"
 #include "runtime/random.h"
@@ -80,6 +82,53 @@ TEST(KernelsIsa, EverySupportedPathRunsTheF32GemmAndFmaPathsAgreeBitForBit) {
       if (!has_fma(isa)) continue;
       if (fma_bits.empty()) fma_bits = single;
       EXPECT_TRUE(same_bits(fma_bits, single)) << kernels::isa_name(isa) << " " << rows << "x" << in << "x" << out;
+    }
+  }
+}
+
+// BF16 weights kept as bf16 in the f32 GEMM's layout must give, on every path, single-threaded and
+// threaded, and in the reference, the bits of the same GEMM over their values widened to f32.
+TEST(KernelsIsa, Bf16ValuesInTheF32GemmGiveTheBitsOfTheirF32Values) {
+  const RestoreIsa restore;
+  ThreadPool pool(2);
+  for (const auto& s : std::vector<std::vector<int64_t>>{{37, 1100, 97}, {6, 512, 64}, {13, 77, 33}}) {
+    const int64_t rows = s[0], in = s[1], out = s[2];
+    const auto x = random_values(static_cast<size_t>(rows * in), 1), w = random_values(static_cast<size_t>(out * in), 2, 0.1f);
+    const auto bias = random_values(static_cast<size_t>(out), 3);
+    std::vector<uint16_t> bits(w.size());
+    std::vector<float> widened(w.size());
+    for (size_t i = 0; i < w.size(); ++i) {
+      bits[i] = f32_to_bf16(w[i]);
+      widened[i] = bf16_to_f32(bits[i]);
+    }
+    std::vector<float> packed(static_cast<size_t>(kernels::packed_linear_floats(out, in)));
+    kernels::pack_linear_weights(widened.data(), out, in, packed.data());
+    std::vector<uint16_t> packed_bits(packed.size());
+    // Packed panel by panel (as the interpreter packs from the file) and whole alike.
+    for (int64_t first = 0; first < out; first += kernels::kLinearPanel) {
+      kernels::pack_linear_bf16_values(bits.data() + first * in, std::min(kernels::kLinearPanel, out - first), in,
+                                       packed_bits.data() + kernels::packed_linear_floats(first, in));
+    }
+    std::vector<uint16_t> whole(packed.size());
+    kernels::pack_linear_bf16_values(bits.data(), out, in, whole.data());
+    EXPECT_EQ(whole, packed_bits);
+    const kernels::LinearWeights f32_weights{widened.data(), packed.data()};
+    kernels::LinearWeights bf16_weights;
+    bf16_weights.packed_bf16_values = packed_bits.data();
+    std::vector<float> scratch(static_cast<size_t>(kernels::linear_context_scratch_floats(rows, in, 2)));
+    const kernels::ExecContext context{&pool, scratch.data(), static_cast<int64_t>(scratch.size())};
+    std::vector<float> want(static_cast<size_t>(rows * out)), got(want.size());
+    kernels::linear(Mode::kReference, x.data(), rows, in, f32_weights, out, bias.data(), want.data());
+    kernels::linear(Mode::kReference, x.data(), rows, in, bf16_weights, out, bias.data(), got.data());
+    EXPECT_TRUE(same_bits(want, got)) << "reference " << rows << "x" << in << "x" << out;
+    for (Isa isa : supported_paths()) {
+      kernels::set_isa(isa);
+      kernels::linear(Mode::kFast, x.data(), rows, in, f32_weights, out, bias.data(), want.data());
+      kernels::linear(Mode::kFast, x.data(), rows, in, bf16_weights, out, bias.data(), got.data());
+      EXPECT_TRUE(same_bits(want, got)) << kernels::isa_name(isa) << " " << rows << "x" << in << "x" << out;
+      kernels::linear(Mode::kFast, x.data(), rows, in, f32_weights, out, bias.data(), want.data(), context);
+      kernels::linear(Mode::kFast, x.data(), rows, in, bf16_weights, out, bias.data(), got.data(), context);
+      EXPECT_TRUE(same_bits(want, got)) << kernels::isa_name(isa) << " threaded " << rows << "x" << in << "x" << out;
     }
   }
 }

@@ -278,6 +278,34 @@ TEST(PolicyApi, OpenRefusesMissingAndForeignWeightsWithTheReason) {
   EXPECT_EQ(policy_open(dir.file("absent.bin").c_str(), 0, nullptr, 0), nullptr);
 }
 
+// Open reads the header only; the payload's checksum is policy_verify_weights': a flipped payload
+// byte opens, then fails verification by name (file and field), and an intact payload passes.
+TEST(PolicyApi, VerifyWeightsFindsAFlippedPayloadByteThatOpenLeavesUnread) {
+  test::ScratchDir dir;
+  const std::string path = write_weights(dir, kTestLayoutHash, 4096);
+  char error[256] = "";
+  policy_handle* intact = policy_open(path.c_str(), 1, error, sizeof error);
+  ASSERT_NE(intact, nullptr) << error;
+  EXPECT_EQ(policy_verify_weights(intact, error, sizeof error), 0) << error;
+  policy_close(intact);
+  auto bytes = test::read_bytes(path);
+  bytes[64 + 1234] ^= 0x01;
+  test::write_bytes(path, bytes);
+  policy_handle* flipped = policy_open(path.c_str(), 1, error, sizeof error);
+  ASSERT_NE(flipped, nullptr) << error;
+  EXPECT_EQ(policy_verify_weights(flipped, error, sizeof error), 1);
+  EXPECT_NE(std::string(error).find("weights file " + path + ": checksum mismatch"), std::string::npos) << error;
+  EXPECT_NE(std::string(error).find("the file is corrupt"), std::string::npos) << error;
+  policy_close(flipped);
+  EXPECT_EQ(policy_verify_weights(nullptr, error, sizeof error), 1);
+  EXPECT_STREQ(error, "policy_verify_weights: the handle must not be null");
+  bytes[64 + 1234] ^= 0x01;
+  bytes[63] = 7;  // a reserved header byte
+  test::write_bytes(path, bytes);
+  EXPECT_EQ(policy_open(path.c_str(), 1, error, sizeof error), nullptr);
+  EXPECT_NE(std::string(error).find("header byte 63 is not zero (reserved)"), std::string::npos) << error;
+}
+
 TEST(PolicyApi, OpenRefusesBadThreadCounts) {
   test::ScratchDir dir;
   const std::string weights = write_weights(dir, kTestLayoutHash);

@@ -9,6 +9,8 @@
 //
 // Bits: every output is the multiply-add chain over k = 0..in-1 from 0, then + bias (fused where
 // the ISA has FMA: the avx2 and avx512 paths give the same bits, the portable one rounds twice).
+// Weights are f32, or bf16 bits in the same layout (pack_linear_bf16_values) widened to f32 as
+// they are loaded: widening is exact, so both give the same bits for the same values.
 // K blocking stores the partial sum to y and reloads it (exact), threads split output columns
 // only and rows are independent, so the bits depend neither on the thread count nor on which rows
 // are computed together. Included by isa_table.inc inside one ISA path's namespace; never allocates.
@@ -26,6 +28,19 @@ namespace f32 {
 using simd::kLanes;
 using simd::load;
 using simd::Vec;
+
+// kLanes consecutive weights as f32: loaded, or bf16 bits widened (exact: the bits shifted up).
+inline Vec load_weights(const float* p) { return load(p); }
+inline Vec load_weights(const uint16_t* p) {
+  using Bits16 = uint16_t __attribute__((vector_size(kLanes * sizeof(uint16_t))));
+  using Bits32 = uint32_t __attribute__((vector_size(kLanes * sizeof(uint32_t))));
+  Bits16 bits;
+  std::memcpy(&bits, p, sizeof bits);
+  const Bits32 wide = __builtin_convertvector(bits, Bits32) << 16;
+  Vec v;
+  std::memcpy(&v, &wide, sizeof v);
+  return v;
+}
 
 // Register tile: R rows x P panels, as many accumulators as the ISA has registers for.
 #if defined(__AVX512F__)
@@ -50,8 +65,8 @@ struct Gemm {
 // y[R rows, width columns] over one k block of kc: acc starts at 0 (first) or at y's partial sums,
 // then the multiply-add chain over the block; the last block adds the bias. x: packed (xt[k *
 // kTileRows + r]) or in place (xt[r * x_stride + k]).
-template <int R, int P, bool kPackedX>
-void tile(const float* xt, int64_t x_stride, const float* w, int64_t panel_stride, int64_t kc, float* y, int64_t ldy, int64_t width,
+template <int R, int P, bool kPackedX, class W>
+void tile(const float* xt, int64_t x_stride, const W* w, int64_t panel_stride, int64_t kc, float* y, int64_t ldy, int64_t width,
           bool first, bool last, const float* bias) {
   constexpr int kVecs = P * kLinearPanel / kLanes;
   Vec acc[R][kVecs] = {};
@@ -65,7 +80,7 @@ void tile(const float* xt, int64_t x_stride, const float* w, int64_t panel_strid
   for (int64_t k = 0; k < kc; ++k) {
     Vec wv[kVecs];
     for (int p = 0; p < P; ++p) {
-      for (int v = 0; v < kLinearPanel / kLanes; ++v) wv[p * (kLinearPanel / kLanes) + v] = load(w + p * panel_stride + k * kLinearPanel + v * kLanes);
+      for (int v = 0; v < kLinearPanel / kLanes; ++v) wv[p * (kLinearPanel / kLanes) + v] = load_weights(w + p * panel_stride + k * kLinearPanel + v * kLanes);
     }
     for (int r = 0; r < R; ++r) {
       const float xr = kPackedX ? xt[k * kTileRows + r] : xt[r * x_stride + k];
@@ -84,26 +99,27 @@ void tile(const float* xt, int64_t x_stride, const float* w, int64_t panel_strid
 }
 
 // tile<R, P> for the rows (1..kTileRows) and panels (1..kTilePanels) a tile has.
-template <int P, bool kPackedX, int R = kTileRows>
-void tile_rows(int rows, const float* xt, int64_t x_stride, const float* w, int64_t panel_stride, int64_t kc, float* y, int64_t ldy,
+template <int P, bool kPackedX, class W, int R = kTileRows>
+void tile_rows(int rows, const float* xt, int64_t x_stride, const W* w, int64_t panel_stride, int64_t kc, float* y, int64_t ldy,
                int64_t width, bool first, bool last, const float* bias) {
   if constexpr (R > 0) {
-    if (rows == R) return tile<R, P, kPackedX>(xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
-    tile_rows<P, kPackedX, R - 1>(rows, xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
+    if (rows == R) return tile<R, P, kPackedX, W>(xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
+    tile_rows<P, kPackedX, W, R - 1>(rows, xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
   }
 }
 
-template <bool kPackedX>
-void any_tile(int panels, int rows, const float* xt, int64_t x_stride, const float* w, int64_t panel_stride, int64_t kc, float* y,
+template <bool kPackedX, class W>
+void any_tile(int panels, int rows, const float* xt, int64_t x_stride, const W* w, int64_t panel_stride, int64_t kc, float* y,
               int64_t ldy, int64_t width, bool first, bool last, const float* bias) {
-  if (panels == kTilePanels) return tile_rows<kTilePanels, kPackedX>(rows, xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
-  tile_rows<1, kPackedX>(rows, xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
+  if (panels == kTilePanels) return tile_rows<kTilePanels, kPackedX, W>(rows, xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
+  tile_rows<1, kPackedX, W>(rows, xt, x_stride, w, panel_stride, kc, y, ldy, width, first, last, bias);
 }
 
 // Column tile ct of the output.
-void column_tile(const Gemm& g, int64_t ct, const float* packed) {
+template <class W>
+void column_tile(const Gemm& g, int64_t ct, const W* packed) {
   const gemm::ColumnTile c = gemm::column_tile_at(ct, kTilePanels, g.out);
-  const float* w = packed + c.panel * g.in * kLinearPanel;
+  const W* w = packed + c.panel * g.in * kLinearPanel;
   const int64_t panel_stride = g.in * kLinearPanel;
   const float* bias = g.bias != nullptr ? g.bias + c.col : nullptr;
   const int64_t tiles = row_tiles(g.rows);
@@ -137,12 +153,14 @@ void pack_x(const float* x, int64_t rows, int64_t in, int64_t tile_begin, int64_
   }
 }
 
-void linear_packed(const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias, float* y) {
+template <class W>
+void linear_packed(const float* x, int64_t rows, int64_t in, const W* packed, int64_t out, const float* bias, float* y) {
   const Gemm g{x, rows, in, out, bias, y, nullptr};
   for (int64_t ct = 0; ct < gemm::column_tile_count(out, kTilePanels); ++ct) column_tile(g, ct, packed);
 }
 
-void linear_packed_threaded(const ExecContext& c, const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias,
+template <class W>
+void linear_packed_threaded(const ExecContext& c, const float* x, int64_t rows, int64_t in, const W* packed, int64_t out, const float* bias,
                             float* y) {
   ThreadPool* pool = gemm::pool_for(c, rows, in, out);
   parallel_for(pool, row_tiles(rows), [&](int64_t begin, int64_t end, int) { pack_x(x, rows, in, begin, end, c.scratch); });

@@ -9,6 +9,9 @@ namespace loopvla::kernels {
 
 namespace reference {
 void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t out, const float* bias, float* y);
+// linear over pack_linear_bf16_values' layout (the weights widened to f32): the same bits as
+// linear over those values row-major.
+void linear_packed_bf16_values(const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out, const float* bias, float* y);
 void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
                int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out);
 // Output columns [col_begin, col_end) of the bf16 GEMM (kernels.h), portable, one element at a time.
@@ -22,6 +25,10 @@ struct IsaKernels {
   void (*linear_packed)(const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias, float* y);
   void (*linear_packed_threaded)(const ExecContext& c, const float* x, int64_t rows, int64_t in, const float* packed, int64_t out,
                                  const float* bias, float* y);
+  // The same GEMM over bf16 bits in pack_linear_weights' layout (pack_linear_bf16_values), widened as loaded.
+  void (*linear_packed_bf16_values)(const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out, const float* bias, float* y);
+  void (*linear_packed_bf16_values_threaded)(const ExecContext& c, const float* x, int64_t rows, int64_t in, const uint16_t* packed,
+                                             int64_t out, const float* bias, float* y);
   void (*linear_int8)(const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out, const float* bias, float* y);
   void (*linear_int8_threaded)(const ExecContext& c, const float* x, int64_t rows, int64_t in, const QuantizedPanels& q, int64_t out,
                                const float* bias, float* y);

@@ -10,8 +10,10 @@ namespace loopvla::kernels::LOOPVLA_ISA_NAMESPACE {
 
 const IsaKernels kTable = {
     LOOPVLA_ISA_ENUM,
-    f32::linear_packed,
-    f32::linear_packed_threaded,
+    f32::linear_packed<float>,
+    f32::linear_packed_threaded<float>,
+    f32::linear_packed<uint16_t>,
+    f32::linear_packed_threaded<uint16_t>,
     int8_gemm::linear_int8,
     int8_gemm::linear_int8_threaded,
     bf16_gemm::linear_bf16,

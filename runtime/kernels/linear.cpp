@@ -17,6 +17,15 @@ void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed)
   }
 }
 
+void pack_linear_bf16_values(const uint16_t* w, int64_t out, int64_t in, uint16_t* packed) {
+  for (int64_t first = 0; first < out; first += kLinearPanel) {
+    uint16_t* panel = packed + first * in;
+    for (int64_t k = 0; k < in; ++k) {
+      for (int64_t c = 0; c < kLinearPanel; ++c) panel[k * kLinearPanel + c] = first + c < out ? w[(first + c) * in + k] : uint16_t{0};
+    }
+  }
+}
+
 namespace {
 
 // The signed code of weight (o, k) in the quantize pass's payload (int8: a byte; int4: a nibble).
@@ -59,6 +68,10 @@ void quantize_activation_row(const float* x, int64_t in, uint8_t* q, float* scal
 
 void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y) {
   if (w.bf16 != nullptr) return reference::linear_bf16(x, rows, in, w.bf16, out, bias, y, 0, out);  // no scratch: the portable bf16 path
+  if (w.packed_bf16_values != nullptr) {
+    if (mode == Mode::kReference) return reference::linear_packed_bf16_values(x, rows, in, w.packed_bf16_values, out, bias, y);
+    return fast_kernels().linear_packed_bf16_values(x, rows, in, w.packed_bf16_values, out, bias, y);
+  }
   if (mode == Mode::kReference) return reference::linear(x, rows, in, w.plain, out, bias, y);
   if (w.quantized.bits != 0) return fast_kernels().linear_int8(x, rows, in, w.quantized, out, bias, y);
   fast_kernels().linear_packed(x, rows, in, w.packed, out, bias, y);
@@ -67,6 +80,10 @@ void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWei
 void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWeights& w, int64_t out, const float* bias, float* y,
             const ExecContext& context) {
   if (w.bf16 != nullptr) return fast_kernels().linear_bf16(context, mode, x, rows, in, w.bf16, out, bias, y);
+  if (w.packed_bf16_values != nullptr) {
+    if (mode == Mode::kReference) return reference::linear_packed_bf16_values(x, rows, in, w.packed_bf16_values, out, bias, y);
+    return fast_kernels().linear_packed_bf16_values_threaded(context, x, rows, in, w.packed_bf16_values, out, bias, y);
+  }
   if (mode == Mode::kReference) return reference::linear(x, rows, in, w.plain, out, bias, y);
   if (w.quantized.bits != 0) return fast_kernels().linear_int8_threaded(context, x, rows, in, w.quantized, out, bias, y);
   fast_kernels().linear_packed_threaded(context, x, rows, in, w.packed, out, bias, y);

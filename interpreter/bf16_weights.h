@@ -1,0 +1,24 @@
+// BF16 checkpoint weights held as bf16 by the interpreter's f32 compute: linear weights packed once
+// from the file into the f32 GEMM's layout (kernels::pack_linear_bf16_values), embedding rows
+// widened to f32 only when gathered. Neither makes an f32 copy of a weight.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "graph/ir.h"
+#include "runtime/thread_pool.h"
+
+namespace loopvla {
+
+// A BF16 weight [out, in] in pack_linear_bf16_values' layout. Panels are packed in parallel on
+// `pool` (null: the caller alone), each read with pread when the weight lies in a mapped file:
+// the mapping's pages are not touched, so they never count as this process's resident memory.
+// InputError naming the file when a read fails.
+std::vector<uint16_t> pack_bf16_values(const WeightRef& weight, ThreadPool* pool);
+
+// Rows `ids` of a BF16 table [vocab, hidden], widened to f32 into y[count, hidden] (ids already
+// range-checked); the same values kernels::embed gives from the table's f32 copy.
+void gather_bf16_rows(const WeightRef& table, const int64_t* ids, int64_t count, float* y);
+
+}  // namespace loopvla
