@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cstring>
 #include <exception>
+#include <new>
+
+#include <sys/mman.h>
 
 #include "runtime/dtype.h"
 #include "runtime/kernels.h"
@@ -26,12 +29,27 @@ void read_rows(const WeightRef& weight, int64_t first, int64_t count, int64_t ro
   weight.file->stream(offset, size, rows, [](std::span<const std::byte>) {});
 }
 
+constexpr size_t kHugePage = size_t{2} << 20;
+
 }  // namespace
 
-std::vector<uint16_t> pack_bf16_values(const WeightRef& weight, ThreadPool* pool) {
+PackedBuffer::PackedBuffer(size_t elements) : bytes_((std::max<size_t>(elements, 1) * sizeof(uint16_t) + kHugePage - 1) / kHugePage * kHugePage) {
+  void* p = ::mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (p == MAP_FAILED) throw std::bad_alloc();
+  ::madvise(p, bytes_, MADV_HUGEPAGE);  // a hint: without THP the pages are simply 4 KiB
+  data_ = static_cast<uint16_t*>(p);
+}
+
+PackedBuffer::~PackedBuffer() {
+  if (data_ != nullptr) ::munmap(data_, bytes_);
+}
+
+PackedBuffer::PackedBuffer(PackedBuffer&& other) noexcept : data_(other.data_), bytes_(other.bytes_) { other.data_ = nullptr; }
+
+PackedBuffer pack_bf16_values(const WeightRef& weight, ThreadPool* pool) {
   const int64_t out = weight.shape[0], in = weight.shape[1];
   const int64_t panels = (out + kernels::kLinearPanel - 1) / kernels::kLinearPanel;
-  std::vector<uint16_t> packed(static_cast<size_t>(kernels::packed_linear_floats(out, in)));
+  PackedBuffer packed(static_cast<size_t>(kernels::packed_linear_floats(out, in)));
   std::vector<std::exception_ptr> errors(static_cast<size_t>(pool != nullptr ? pool->size() : 1));
   parallel_for(pool, panels, [&](int64_t begin, int64_t end, int thread) {
     try {

@@ -11,11 +11,30 @@
 
 namespace loopvla {
 
+// Zeroed memory for packed weights, in transparent huge pages where the kernel gives them: a 2B
+// checkpoint is gigabytes, and faulting them in 4 KiB at a time (plus a vector's memset) cost
+// more than half of `verify`'s time on this VM (perf: memset and the page-fault handler).
+class PackedBuffer {
+ public:
+  explicit PackedBuffer(size_t elements);
+  ~PackedBuffer();
+  PackedBuffer(PackedBuffer&& other) noexcept;
+  PackedBuffer& operator=(PackedBuffer&&) = delete;
+  PackedBuffer(const PackedBuffer&) = delete;
+
+  uint16_t* data() { return data_; }
+  const uint16_t* data() const { return data_; }
+
+ private:
+  uint16_t* data_ = nullptr;
+  size_t bytes_ = 0;  // mapped
+};
+
 // A BF16 weight [out, in] in pack_linear_bf16_values' layout. Panels are packed in parallel on
 // `pool` (null: the caller alone), each read with pread when the weight lies in a mapped file:
 // the mapping's pages are not touched, so they never count as this process's resident memory.
 // InputError naming the file when a read fails.
-std::vector<uint16_t> pack_bf16_values(const WeightRef& weight, ThreadPool* pool);
+PackedBuffer pack_bf16_values(const WeightRef& weight, ThreadPool* pool);
 
 // Rows `ids` of a BF16 table [vocab, hidden], widened to f32 into y[count, hidden] (ids already
 // range-checked); the same values kernels::embed gives from the table's f32 copy.

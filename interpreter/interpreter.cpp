@@ -169,7 +169,7 @@ void Interpreter::pack_bf16_value_weights() {
     const Node& weight = graph_.node(w);
     if (weight.kind != OpKind::kWeight || packed_bf16_values_.count(w)) return;
     const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
-    if (ref.dtype == DType::kBF16) packed_bf16_values_[w] = pack_bf16_values(ref, pool_.get());
+    if (ref.dtype == DType::kBF16) packed_bf16_values_.emplace(w, pack_bf16_values(ref, pool_.get()));
   });
 }
 

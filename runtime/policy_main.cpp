@@ -233,11 +233,13 @@ double verify_weights(policy_handle* handle) {
 int check_weights_only(const Args& args, const char* argv0) {
   const std::string weights = args.weights.empty() ? default_weights(argv0) : args.weights;
   char error[512] = "";
+  const auto open_start = std::chrono::steady_clock::now();
   policy_handle* handle = policy_open(weights.c_str(), args.threads, error, sizeof error);
   if (handle == nullptr) throw InputError(error);
+  const double open_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - open_start).count();
   const double ms = verify_weights(handle);
   policy_close(handle);
-  std::printf("%s: checksum ok (%.2f ms)\n", weights.c_str(), ms);
+  std::printf("%s: open %.2f ms, checksum ok (%.2f ms)\n", weights.c_str(), open_ms, ms);
   return 0;
 }
 
