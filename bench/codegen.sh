@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Generated runtime of the bundled example model (scripts/demo.sh's model, optimized): size of the
 # policy binary and of libpolicy.a (weights excluded: they are weights.bin), start-up time
-# (policy_open: map + check the header + bind; the payload checksum is --check-weights'), and one control step, against the
-# interpreter (`loopvla run`) end to end on the same inputs, same script. Targets: binary <= 2 MB,
-# open <= 50 ms.
+# (policy_open: map + check the header + bind; the payload checksum is `policy --check-weights`),
+# and one control step, against the interpreter (`loopvla run`) end to end on the same inputs,
+# same script. Targets: binary <= 2 MB, open <= 50 ms.
 #   bench/codegen.sh [BUILD_DIR]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -12,6 +12,7 @@
 #   bench/open_and_verify.sh [BUILD_DIR] [BASE_BUILD_DIR]
 #   LAYERS=8 bench/open_and_verify.sh ...   a cut of the checkpoint (the before side peaks near 19
 #                                           GB at 28 layers: mind the machine's memory)
+#   RUNTIME=0 bench/open_and_verify.sh ...  the verify part only (no runtime to generate and compile)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="$(cd "${1:-$root/build}" && pwd)"
@@ -43,7 +44,10 @@ timed_verify() {
   echo "$out" | awk '/^TIME/ {print $2, $3}'
 }
 
-echo "verify: $model vs its identity conversion ($layers layers, --seq-len 64, files $(echo "$files / 1e9" | bc -l | cut -c1-5) GB)"
+echo "verify: $model vs its identity conversion ($layers layers, --seq-len 64, files $(echo "$files / 1000000000" | bc -l | cut -c1-5) GB)"
+# Both files read once first (page cache): a verify that finds them evicted is a disk benchmark.
+read -r cat_t _ < <(measure cat "$model/model.safetensors" "$identity")
+printf '  reading both files (cat)  %.2f s\n' "$cat_t"
 read -r new_t new_k < <(timed_verify "$loopvla")
 printf '  after   %7.2f s   peak RSS %6.2f GB = %.2fx the files (target <= 1.5x, <= 20 s)\n' "$new_t" "$(echo "$new_k / 1048576" | bc -l)" \
   "$(echo "$new_k * 1024 / $files" | bc -l)"
@@ -53,6 +57,7 @@ if [ -n "$base" ]; then
   printf '  ratio   %.2fx faster, %.2fx less peak memory\n' "$(echo "$old_t / $new_t" | bc -l)" "$(echo "$old_k / $new_k" | bc -l)"
 fi
 
+[ "${RUNTIME:-1}" = 0 ] && exit 0
 # The runtime: a 4 + 3x8 loop model of the same checkpoint, bf16, built by each loopvla.
 loop="$data/qwen3-vl-2b-l$layers-3x8-bf16.safetensors"
 if [ ! -f "$loop" ]; then
@@ -63,26 +68,26 @@ fi
 runtime() {  # runtime DIR LOOPVLA: builds once
   [ -x "$1/build/policy" ] || "$2" build "$loop" -o "$1" --max-seq-len 256 > /dev/null
 }
-runtime "$data/rt-after" "$loopvla"
-weights="$data/rt-after/weights.bin"
+runtime "$data/rt-l$layers-after" "$loopvla"
+weights="$data/rt-l$layers-after/weights.bin"
 cat "$weights" > /dev/null  # warm the page cache: both sides open from it
 opens=(); checks=()
 for _ in $(seq "$runs"); do
-  line=$("$data/rt-after/build/policy" --check-weights --weights "$weights")
+  line=$("$data/rt-l$layers-after/build/policy" --check-weights --weights "$weights")
   opens+=("$(echo "$line" | sed -E 's/.*open ([0-9.]+) ms.*/\1/')")
   checks+=("$(echo "$line" | sed -E 's/.*checksum ok \(([0-9.]+) ms\).*/\1/')")
 done
 open_ms=$(printf '%s\n' "${opens[@]}" | median); check_ms=$(printf '%s\n' "${checks[@]}" | median)
-echo "runtime: $loop, weights.bin $(echo "$(stat -c %s "$weights") / 1e9" | bc -l | cut -c1-5) GB"
+echo "runtime: $loop, weights.bin $(echo "$(stat -c %s "$weights") / 1000000000" | bc -l | cut -c1-5) GB"
 printf '  after   open %8.2f ms (median of %d; target <= 500 ms); payload checksum on demand (--check-weights) %.0f ms\n' "$open_ms" "$runs" "$check_ms"
 if [ -n "$base" ]; then
-  runtime "$data/rt-before" "$base/cli/loopvla"
-  inputs="$data/rt-inputs-s$seq.safetensors"
-  [ -f "$inputs" ] || "$loopvla" verify "$loop" "$data/rt-after" --random-inputs --seed 1 --seq-len "$seq" --save-inputs "$inputs" --recipe fixed:1 > /dev/null
-  cat "$data/rt-before/weights.bin" > /dev/null
+  runtime "$data/rt-l$layers-before" "$base/cli/loopvla"
+  inputs="$data/rt-l$layers-inputs-s$seq.safetensors"
+  [ -f "$inputs" ] || "$loopvla" verify "$loop" "$data/rt-l$layers-after" --random-inputs --seed 1 --seq-len "$seq" --save-inputs "$inputs" --recipe fixed:1 > /dev/null
+  cat "$data/rt-l$layers-before/weights.bin" > /dev/null
   before=()
   for _ in $(seq "$runs"); do
-    line=$("$data/rt-before/build/policy" --inputs "$inputs" -o "$data/rt-before/out.safetensors" --recipe fixed:1)
+    line=$("$data/rt-l$layers-before/build/policy" --inputs "$inputs" -o "$data/rt-l$layers-before/out.safetensors" --recipe fixed:1)
     before+=("$(echo "$line" | sed -E 's/.*open ([0-9.]+) ms.*/\1/')")
   done
   old_ms=$(printf '%s\n' "${before[@]}" | median)
