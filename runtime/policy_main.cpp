@@ -4,7 +4,8 @@
 // `loopvla run` uses.
 //
 //   policy --inputs IN.safetensors -o OUT.safetensors [--weights FILE] [--recipe R] [--trace]
-//          [--repeat N] [--threads N]
+//          [--repeat N] [--threads N] [--check-weights]
+//   policy --check-weights [--weights FILE]
 //   policy --image A.png --image B.png --instruction TEXT -o OUT.safetensors [...]
 //   policy --serve PORT [--host 127.0.0.1] [--weights FILE] [--recipe R] [--threads N]
 //
@@ -17,6 +18,8 @@
 // --weights defaults to $POLICY_WEIGHTS, else weights.bin beside the program or one folder up.
 // --threads: the kernels' threads (default 0: the CPUs this process may run on); the outputs do
 // not depend on it.
+// --check-weights: also verify the weights payload's checksum after open (policy_verify_weights;
+// open itself checks the header only); alone, only that. A corrupt file is an error (exit 2).
 // position_ids, when the model takes them and the file lacks them, are computed as `loopvla run`
 // does (0..S-1, or M-RoPE ids from the image placeholders and image_grid_thw).
 // A vision model takes camera frames `frames` (U8 [views, height, width, 3], RGB) preprocessed
@@ -55,14 +58,16 @@ struct Args {
   std::vector<std::string> images;
   int serve_port = -1;  // -1: not serving
   bool trace = false;
+  bool check_weights = false;
   int repeat = 1;
   int threads = 0;
 };
 
 [[noreturn]] void usage(const std::string& problem) {
   throw InputError(problem +
-                   "\nusage: policy (--inputs IN.safetensors | --image FILE... --instruction TEXT) -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N] [--threads N]"
-                   "\n       policy --serve PORT [--host ADDRESS] [--weights FILE] [--recipe R] [--threads N]");
+                   "\nusage: policy (--inputs IN.safetensors | --image FILE... --instruction TEXT) -o OUT.safetensors [--weights FILE] [--recipe R] [--trace] [--repeat N] [--threads N] [--check-weights]"
+                   "\n       policy --serve PORT [--host ADDRESS] [--weights FILE] [--recipe R] [--threads N]"
+                   "\n       policy --check-weights [--weights FILE]");
 }
 
 // A whole decimal number within [low, high], or a usage error naming the flag.
@@ -97,6 +102,7 @@ Args parse(int argc, char** argv) {
     else if (flag == "--serve") a.serve_port = int_flag(flag, value(), 0, 65535);
     else if (flag == "--host") a.host = value();
     else if (flag == "--trace") a.trace = true;
+    else if (flag == "--check-weights") a.check_weights = true;
     else if (flag == "--repeat") a.repeat = int_flag(flag, value(), 1, 1000000);
     else if (flag == "--threads") a.threads = int_flag(flag, value(), 0, loopvla::ThreadPool::kMaxThreads);
     else usage("unknown flag '" + flag + "'");
@@ -106,6 +112,7 @@ Args parse(int argc, char** argv) {
     return a;
   }
   const bool words = !a.instruction.empty() || !a.images.empty();
+  if (a.check_weights && !words && a.inputs.empty() && a.output.empty()) return a;  // --check-weights alone
   if (words && !a.inputs.empty()) usage("give --inputs or --image/--instruction, not both");
   if (!words && a.inputs.empty()) usage("--inputs (or --instruction with an --image per view) is required");
   if (words && a.instruction.empty()) usage("--image needs --instruction");
@@ -297,8 +304,31 @@ int serve(policy_handle* handle, const policy_recipe& recipe, const Args& args, 
 #endif
 }
 
+// policy_verify_weights on an open handle; InputError when the payload is bad.
+double verify_weights(policy_handle* handle) {
+  char error[512] = "";
+  const auto start = std::chrono::steady_clock::now();
+  if (policy_verify_weights(handle, error, sizeof error) != 0) throw InputError(error);
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+// --check-weights without inputs: open, verify, report.
+int check_weights_only(const Args& args, const char* argv0) {
+  const std::string weights = args.weights.empty() ? default_weights(argv0) : args.weights;
+  char error[512] = "";
+  const auto open_start = std::chrono::steady_clock::now();
+  policy_handle* opened = policy_open(weights.c_str(), args.threads, error, sizeof error);
+  if (opened == nullptr) throw InputError(error);
+  const std::unique_ptr<policy_handle, void (*)(policy_handle*)> handle(opened, policy_close);
+  const double open_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - open_start).count();
+  const double ms = verify_weights(handle.get());
+  std::printf("%s: open %.2f ms, checksum ok (%.2f ms)\n", weights.c_str(), open_ms, ms);
+  return 0;
+}
+
 int run(int argc, char** argv) {
   const Args args = parse(argc, argv);
+  if (args.check_weights && args.inputs.empty() && args.instruction.empty() && args.serve_port < 0) return check_weights_only(args, argv[0]);
   policy_recipe recipe = policy_default_recipe();
   char error[512] = "";
   if (!args.recipe.empty() && policy_parse_recipe(args.recipe.c_str(), &recipe, error, sizeof error) != 0) throw InputError(error);
@@ -316,6 +346,7 @@ int run(int argc, char** argv) {
   if (opened == nullptr) throw InputError(error);
   const std::unique_ptr<policy_handle, void (*)(policy_handle*)> handle(opened, policy_close);
   const double open_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - open_start).count();
+  const double check_ms = args.check_weights ? verify_weights(handle.get()) : 0.0;
   if (args.serve_port >= 0) return serve(handle.get(), recipe, args, weights);
   if (!args.instruction.empty()) in = instruction_inputs(handle.get(), args, frame_bytes);
   policy_outputs out{};
@@ -331,8 +362,10 @@ int run(int argc, char** argv) {
   loopvla::write_tensor_file(args.output, tensors, {{"loopvla.source", "policy"}});
   if (args.trace) print_trace(tensors);
   std::sort(step_ms.begin(), step_ms.end());
-  std::printf("wrote %s (%zu tensors); open %.2f ms, step %.2f ms (median of %d, %d threads)\n", args.output.c_str(), tensors.size(), open_ms,
+  std::printf("wrote %s (%zu tensors); open %.2f ms, step %.2f ms (median of %d, %d threads)", args.output.c_str(), tensors.size(), open_ms,
               step_ms[step_ms.size() / 2], args.repeat, threads);
+  if (args.check_weights) std::printf("; weights checksum ok (%.2f ms)", check_ms);
+  std::printf("\n");
   return 0;
 }
 
