@@ -59,13 +59,15 @@ void preprocess_frames(std::map<std::string, HostTensor>& inputs, const Preproce
 
 }  // namespace
 
-Stage::Stage(const std::string& path) : path_(path) {
+Stage::Stage(const std::string& path, const std::vector<ImageGrid>& image_grids) : path_(path) {
   if (fs::is_directory(path) && codegen::is_generated_project(path)) {
     program_ = codegen::built_policy_program(path);
     if (program_.empty()) throw InputError(path + " is a generated runtime that has not been built (run `loopvla build`, or cmake in " + path + "/build)");
     return;
   }
-  graph_.emplace(load_graph(path));
+  LoadOptions load;
+  load.image_grids = image_grids;
+  graph_.emplace(load_graph(path, load));
 }
 
 Interpreter::Traced Stage::run(std::map<std::string, HostTensor> inputs, const RunOptions& options, const PreprocessorConfig* preprocessor) const {

@@ -8,14 +8,16 @@
 
 #include "graph/ir.h"
 #include "interpreter/interpreter.h"
+#include "runtime/positions.h"
 #include "runtime/preprocess/image_preprocess.h"
 
 namespace loopvla {
 
 class Stage {
  public:
-  // Throws InputError when `path` is neither a loadable model nor a built generated runtime.
-  explicit Stage(const std::string& path);
+  // Throws InputError when `path` is neither a loadable model nor a built generated runtime. An HF
+  // directory's vision tower is built for `image_grids` (the inputs' image_grid_thw).
+  explicit Stage(const std::string& path, const std::vector<ImageGrid>& image_grids = {});
 
   // The graph, for models; none for generated runtimes (they carry no IR).
   const Graph* graph() const { return graph_ ? &*graph_ : nullptr; }

@@ -97,8 +97,16 @@ class Verification {
   Verification(const VerifyOptions& o) : o_(o) {}
 
   VerifyResult run(const std::string& path_a, const std::string& path_b) {
-    const Stage a(path_a), b(path_b);
-    const auto inputs = prepare_inputs(a, b);
+    // Given inputs are read first: an HF directory's tower is built for their images.
+    std::map<std::string, HostTensor> given;
+    std::vector<ImageGrid> grids;
+    if (!o_.inputs_path.empty()) {
+      given = read_tensor_file(o_.inputs_path);
+      if (given.count("pixel_values")) grids = image_grids_of(given);
+    }
+    const Stage a(path_a, grids), b(path_b, grids);
+    const auto inputs = o_.inputs_path.empty() ? prepare_inputs(a, b) : given;
+    if (!o_.inputs_path.empty()) report_["inputs"] = o_.inputs_path;
     RunOptions options;
     options.mark_all = o_.mark_all;
     options.recipe = o_.recipe;

@@ -55,7 +55,7 @@ def make_untied_mqa(model, out, seed):
 class Case:
     def __init__(self, loopvla, work, dtype, seed, variant=""):
         self.loopvla, self.work, self.dtype = loopvla, work, dtype
-        self.model = os.path.join(work, f"tiny-vl-{dtype}")
+        self.model = os.path.join(work, f"tiny-vl-{dtype}" + (f"-seed{seed}" if variant else ""))
         subprocess.run([loopvla, "synth", "--preset", "tiny", "--arch", "qwen3-vl", "--dtype", dtype, "--seed", str(seed),
                         "-o", self.model], check=True, stdout=subprocess.DEVNULL)
         if variant == "untied-mqa":
@@ -140,6 +140,13 @@ def check_identity_conversion(case, source_out, inputs):
     same = {k: np.array_equal(got[k], source_out[k]) for k in ("hidden_states", "image_embeds", "deepstack_embeds")}
     ok = all(same.values())
     print(f"{'ok  ' if ok else 'FAIL'} identity conversion with images bit-identical: {same}")
+    # verify with image inputs: the HF directory (its tower built for the inputs' grids) against the
+    # identity conversion, every decoder layer and vision block compared at atol 0.
+    verified = subprocess.run([case.loopvla, "verify", case.model, loop, "--inputs", os.path.join(case.work, "identity-in.safetensors"),
+                               "--mark", "all", "--atol", "0", "--rtol", "0"], capture_output=True, text=True)
+    ok_verify = verified.returncode == 0 and "vision.blocks.0" in verified.stdout and "PASSED" in verified.stdout
+    print(f"{'ok  ' if ok_verify else 'FAIL'} verify --mark all with images, atol 0: {verified.stdout.strip().splitlines()[-1] if verified.stdout.strip() else verified.stderr.strip()}")
+    ok = ok and ok_verify
     wrong_grid = dict(inputs, image_grid_thw=np.array([GRID_B, GRID_A]))
     ok_grid = case.run("identity-grid", wrong_grid, model=loop, expect_error="disagrees with the grids")
     return ok_refused and ok and ok_grid
