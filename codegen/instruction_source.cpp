@@ -28,24 +28,7 @@ std::string string_literal(const std::string& bytes) {
   return out + "\"";
 }
 
-struct GraphPlaceholders {
-  std::vector<int64_t> ids;
-  int64_t count = 0;
-};
-
-// The placeholders of the token_positions node `name` (attach_heads places them), as `loopvla run` reads them.
-GraphPlaceholders placeholders_of(const Graph& graph, const std::string& name) {
-  GraphPlaceholders found;
-  for_each_node(graph, [&](ValueId id) {
-    const Node& node = graph.node(id);
-    if (node.kind != OpKind::kTokenPositions || node.name != name) return;
-    found.ids = attr_ints(node, "token_ids");
-    found.count = attr_int(node, "count");
-  });
-  return found;
-}
-
-std::string placeholders_code(const char* field, const GraphPlaceholders& p) {
+std::string placeholders_code(const char* field, const TokenPlaceholders& p) {
   return std::string("  r.prompt.") + field + ".ids = {" + int_list(p.ids) + "};\n  r.prompt." + field + ".count = " + std::to_string(p.count) + ";\n";
 }
 
@@ -98,8 +81,8 @@ std::string instruction_source(const Graph& graph, const InstructionInput& instr
       << "  r.prompt_template = " << string_literal(instruction.prompt_template) << ";\n"
       << "  r.instruction_suffix = " << string_literal(instruction.instruction_suffix) << ";\n"
       << "  r.prompt.image_pads = {" << int_list(pads) << "};  // merged vision tokens per view\n"
-      << placeholders_code("action", placeholders_of(graph, "place.action_positions"))
-      << placeholders_code("sufficiency", placeholders_of(graph, "place.sufficiency_positions"))
+      << placeholders_code("action", token_placeholders(graph, "place.action_positions"))
+      << placeholders_code("sufficiency", token_placeholders(graph, "place.sufficiency_positions"))
       << "  return r;\n}\n\n}  // namespace loopvla::policy\n";
   return out.str();
 }

@@ -44,6 +44,17 @@ void for_each_node(const Graph& graph, const std::function<void(ValueId)>& fn) {
   walk_nodes(graph, graph.top(), kNoValue, [&](ValueId id, ValueId) { fn(id); });
 }
 
+TokenPlaceholders token_placeholders(const Graph& graph, const std::string& name) {
+  TokenPlaceholders found;
+  for_each_node(graph, [&](ValueId id) {
+    const Node& node = graph.node(id);
+    if (node.kind != OpKind::kTokenPositions || node.name != name) return;
+    found.ids = attr_ints(node, "token_ids");
+    found.count = attr_int(node, "count");
+  });
+  return found;
+}
+
 void for_each_node_with_loop(const Graph& graph, const std::function<void(ValueId, ValueId)>& fn) {
   walk_nodes(graph, graph.top(), kNoValue, fn);
 }

@@ -30,6 +30,13 @@ void for_each_site(Graph& graph, const std::function<void(const NodeSite&)>& fn)
 void for_each_node(const Graph& graph, const std::function<void(ValueId)>& fn);
 // The same, with the innermost loop around each node (kNoValue at top level).
 void for_each_node_with_loop(const Graph& graph, const std::function<void(ValueId id, ValueId loop)>& fn);
+// The placeholder ids and count of the token_positions node named `name` (attach_heads names them
+// place.action_positions / place.sufficiency_positions); empty ids when there is none.
+struct TokenPlaceholders {
+  std::vector<int64_t> ids;
+  int64_t count = 0;
+};
+TokenPlaceholders token_placeholders(const Graph& graph, const std::string& name);
 // Every block (top first, then each loop body after its enclosing block), the same restriction.
 void for_each_block(Graph& graph, const std::function<void(std::vector<ValueId>& block)>& fn);
 

@@ -15,17 +15,10 @@
 namespace loopvla {
 namespace {
 
-// The placeholders of the token_positions node named `name` (attach_heads places them); none for
-// a model without heads.
+// The placeholders attach_heads placed (none for a model without heads), as the prompt takes them.
 tokenizer::Placeholders placeholders_of(const Graph& graph, const std::string& name) {
-  tokenizer::Placeholders found;
-  for_each_node(graph, [&](ValueId id) {
-    const Node& node = graph.node(id);
-    if (node.kind != OpKind::kTokenPositions || node.name != name) return;
-    found.ids = attr_ints(node, "token_ids");
-    found.count = attr_int(node, "count");
-  });
-  return found;
+  const TokenPlaceholders p = token_placeholders(graph, name);
+  return {p.ids, p.count};
 }
 
 std::vector<int64_t> image_pad_counts(const HostTensor& grid_thw, int64_t merge) {
