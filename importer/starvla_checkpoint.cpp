@@ -69,7 +69,14 @@ HostTensor as_f32(const TensorRef& ref) {
 // Rows `ids` of the embedding, one per placeholder occurrence: `count` rows cycling through `ids`
 // (8 action positions all read row 146663).
 HostTensor embedding_rows(const TensorRef& embed, const std::vector<int64_t>& ids, int64_t count) {
-  const int64_t hidden = embed.info->shape[1];
+  const int64_t vocab = embed.info->shape[0], hidden = embed.info->shape[1];
+  if (ids.empty()) throw InputError("no placeholder ids for the StarVLA tokens");
+  for (int64_t id : ids) {
+    if (id < 0 || id >= vocab) {
+      throw InputError("placeholder token id " + std::to_string(id) + " is outside the checkpoint's vocabulary of " + std::to_string(vocab) +
+                       " (StarVLA's ids 146663 and 140000-140002 need a Qwen vocabulary)");
+    }
+  }
   const size_t row_bytes = static_cast<size_t>(hidden) * dtype_size(embed.info->dtype);
   std::vector<float> values(static_cast<size_t>(count * hidden));
   for (int64_t k = 0; k < count; ++k) {

@@ -145,6 +145,8 @@ def bad_runs(loopvla, root, work):
     for label, edit, message in cases:
         run = broken_copy(label.replace(" ", "-").replace("*", "x").replace("!", "n").replace("=", ""), edit)
         expect_refused(loopvla, label, ["convert", run, "--base-model", base, "-o", out], message, out)
+    expect_refused(loopvla, "a placeholder id outside the vocabulary", ["convert", os.path.join(root, "run"), "--base-model", base, "--sufficiency-token-ids", "999999", "-o", out],
+                   "outside the checkpoint's vocabulary", out)
     expect_refused(loopvla, "a run without --base-model", ["convert", os.path.join(root, "run"), "-o", out], "--base-model", out)
 
 
