@@ -138,7 +138,12 @@ void MessageRouter::pack_header(std::string_view status, std::string_view type, 
   pack_str(packer, "type");
   pack_str(packer, type);
   pack_str(packer, "request_id");
-  request_id != nullptr ? packer.pack(*request_id) : packer.pack_nil();
+  // As the authors' server: msg.get("request_id", "default").
+  if (request_id != nullptr) {
+    packer.pack(*request_id);
+  } else {
+    pack_str(packer, "default");
+  }
 }
 
 void MessageRouter::pack_error(std::string_view type, const msgpack::object* request_id, const std::string& message) {

@@ -7,8 +7,7 @@
 //    "data": {"normalized_actions": f32 ndarray [B, chunk, dim], "forward_time": seconds, extras...}};
 // anything else, and every malformed message, answers
 //   {"status": "error", "ok": false, "type": ..., "request_id", "error": {"message": ...}}.
-// request_id is echoed as sent (any msgpack value), nil when absent (the authors' server says
-// "default"; a client that sends none cannot tell them apart).
+// request_id is echoed as sent (any msgpack value), "default" when absent (as the authors' server).
 #pragma once
 
 #include <span>

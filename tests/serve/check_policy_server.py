@@ -82,7 +82,7 @@ def check(condition, what):
         raise AssertionError(what)
 
 
-def check_inference(reply, examples, request_id=None):
+def check_inference(reply, examples, request_id="default"):
     check(reply.get("status") == "ok" and reply.get("ok") is True, f"not ok: {reply}")
     check(reply["type"] == "inference_result", f"type {reply['type']}")
     check(reply["request_id"] == request_id, f"request_id {reply['request_id']!r}, sent {request_id!r}")
@@ -159,7 +159,7 @@ async def ping(server):
         reply = await ask(ws, {"type": "ping", "request_id": "p-1"})
         check(reply == {"status": "ok", "ok": True, "type": "ping", "request_id": "p-1"}, f"ping reply {reply}")
         reply = await ask(ws, {"type": "ping"})
-        check(reply == {"status": "ok", "ok": True, "type": "ping", "request_id": None}, f"ping reply {reply}")
+        check(reply == {"status": "ok", "ok": True, "type": "ping", "request_id": "default"}, f"ping reply {reply}")
 
 
 async def infer_exact(server):

@@ -240,13 +240,11 @@ TEST_F(ServeRouterTest, InferReplyHoldsExactActionsAndExtras) {
   EXPECT_EQ(halting.shape[1], 3);
 }
 
-TEST_F(ServeRouterTest, AbsentRequestIdIsNilAndTypeDefaultsToInfer) {
+TEST_F(ServeRouterTest, AbsentRequestIdIsDefaultAndTypeDefaultsToInfer) {
   Reply reply = route(infer_message({two_view_example(0, "x")}));
   ASSERT_TRUE(reply.ok()) << reply.error_message();
   EXPECT_EQ(reply.text("type"), "inference_result");
-  const msgpack::object* id = find_key(reply.root(), "request_id");
-  ASSERT_NE(id, nullptr);
-  EXPECT_EQ(id->type, msgpack::type::NIL);
+  EXPECT_EQ(reply.text("request_id"), "default");  // the authors' server: msg.get("request_id", "default")
   EXPECT_TRUE(route(infer_message({two_view_example(0, "x")}, std::nullopt, "predict_action")).ok());
 }
 
