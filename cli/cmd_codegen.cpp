@@ -54,11 +54,7 @@ std::optional<codegen::FrameInput> frame_input(const Graph& graph, const Codegen
   const nlohmann::json frame = assets.starvla.is_object() ? assets.starvla.value("frame", nlohmann::json()) : nlohmann::json();
   f.views = args.views > 0 ? args.views : frame.is_object() ? frame.at("views").get<int64_t>() : static_cast<int64_t>(grids.size() / 3);
   if (!args.image_size.empty()) {
-    try {
-      parse_resize_spec(args.image_size, f.width, f.height);
-    } catch (const InputError&) {
-      throw InputError("--image-size must be WIDTHxHEIGHT with sides in 1..16384 (e.g. 256x256), got '" + args.image_size + "'");
-    }
+    parse_resize_spec(args.image_size, f.width, f.height, "--image-size");
   } else if (frame.is_object()) {
     f.width = frame.at("width").get<int64_t>();  // the frames the run was trained on (the client sends these)
     f.height = frame.at("height").get<int64_t>();

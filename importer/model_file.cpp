@@ -26,10 +26,8 @@ void write_model_file(const std::string& path, const Graph& graph, const nlohman
   write_safetensors(path, std::move(tensors), metadata);
 }
 
-ModelAssets read_model_assets(const std::string& path) {
+ModelAssets model_file_assets(const SafetensorsFile& file) {
   ModelAssets assets;
-  if (std::filesystem::is_directory(path)) return assets;
-  const SafetensorsFile file(path);
   for (const auto& [key, value] : file.metadata()) {
     if (key.rfind(kAssetPrefix, 0) == 0) assets[key.substr(std::string(kAssetPrefix).size())] = value;
   }

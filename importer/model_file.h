@@ -21,8 +21,10 @@ inline constexpr const char* kAssetPrefix = "loopvla.asset.";
 
 void write_model_file(const std::string& path, const Graph& graph, const nlohmann::json& config, const ModelAssets& assets = {});
 
-// The assets of a model file the toolchain wrote (none for other files or HF directories).
-ModelAssets read_model_assets(const std::string& path);
+class SafetensorsFile;
+
+// The assets in a model file's metadata (none for files the toolchain did not write).
+ModelAssets model_file_assets(const SafetensorsFile& file);
 // The asset files of an HF model directory that are present (the names above).
 ModelAssets hf_directory_assets(const std::string& dir);
 

@@ -66,7 +66,7 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
       {"precision", o.precision},
       {"memory_plan",
        {{"seq_len", plan.seq_len}, {"arena_bytes", plan.arena_bytes}, {"naive_bytes", plan.naive_bytes}, {"buffers", plan.buffers.size()}}}};
-  write_model_file(out_path, graph, config, read_model_assets(in_path));
+  write_model_file(out_path, graph, config, model_file_assets(header));
   return config;
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <optional>
 
 #include "graph/rewrite.h"
 #include "importer/json_file.h"
@@ -35,12 +36,11 @@ std::vector<int64_t> image_pad_counts(const HostTensor& grid_thw, int64_t merge)
   return pads;
 }
 
-nlohmann::json starvla_recipe(const std::string& model) {
-  if (std::filesystem::is_directory(model) || !std::filesystem::exists(model)) return nullptr;
-  const SafetensorsFile file(model);
+// A model file's StarVLA recipe (loopvla.config "starvla"); null when it has none.
+nlohmann::json starvla_recipe(const SafetensorsFile& file) {
   const auto config = file.metadata().find("loopvla.config");
   if (config == file.metadata().end()) return nullptr;
-  const nlohmann::json parsed = parse_json_text(config->second, model + ": loopvla.config");
+  const nlohmann::json parsed = parse_json_text(config->second, file.path() + ": loopvla.config");
   return parsed.contains("starvla") ? parsed["starvla"] : nlohmann::json();
 }
 
@@ -56,15 +56,15 @@ const std::string& asset(const PolicyAssets& assets, const char* name) {
 
 PolicyAssets policy_assets(const std::string& model, const std::string& assets_dir) {
   PolicyAssets assets;
-  if (!assets_dir.empty()) {
-    if (!std::filesystem::is_directory(assets_dir)) throw InputError("--assets " + assets_dir + ": not a directory");
-    assets.files = hf_directory_assets(assets_dir);
-    assets.origin = assets_dir;
-  } else {
-    assets.files = std::filesystem::is_directory(model) ? hf_directory_assets(model) : read_model_assets(model);
-    assets.origin = model;
-  }
-  assets.starvla = starvla_recipe(model);
+  if (!assets_dir.empty() && !std::filesystem::is_directory(assets_dir)) throw InputError("--assets " + assets_dir + ": not a directory");
+  // A model file's header (its metadata holds the assets and the recipe) is read once.
+  const bool model_file = !std::filesystem::is_directory(model) && std::filesystem::exists(model);
+  const std::optional<SafetensorsFile> file = model_file ? std::optional<SafetensorsFile>(std::in_place, model) : std::nullopt;
+  if (file) assets.starvla = starvla_recipe(*file);
+  assets.origin = assets_dir.empty() ? model : assets_dir;
+  if (!assets_dir.empty()) assets.files = hf_directory_assets(assets_dir);
+  else if (file) assets.files = model_file_assets(*file);
+  else if (std::filesystem::is_directory(model)) assets.files = hf_directory_assets(model);
   return assets;
 }
 

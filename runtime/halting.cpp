@@ -72,7 +72,6 @@ HaltingSelection::Rule HaltingSelection::parse_rule(const std::string& text) {
   throw InputError("selection rule '" + text + "' is not argmax or last");
 }
 
-const char* HaltingSelection::rule_name(Rule rule) { return rule == Rule::kLast ? "last" : "argmax"; }
 
 HaltingState::HaltingState(HaltingRecipe recipe, int64_t bound, HaltingSelection selection)
     : recipe_(recipe), bound_(bound), selection_(selection) {

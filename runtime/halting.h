@@ -42,7 +42,6 @@ struct HaltingSelection {
 
   // "argmax" | "last"; throws InputError otherwise.
   static Rule parse_rule(const std::string& text);
-  static const char* rule_name(Rule rule);
 };
 
 class HaltingState {
