@@ -2,6 +2,7 @@
 # completes the inputs a user need not give.
 add_library(loopvla_interpreter
   bf16_weights.cpp
+  float_buffers.cpp
   interpreter.cpp
   kernel_params.cpp
   model_inputs.cpp

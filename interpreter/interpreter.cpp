@@ -178,6 +178,12 @@ class Execution {
  public:
   Execution(const Interpreter& interp, const RunOptions& options)
       : in_(interp), g_(interp.graph_), options_(options), values_(g_.arena_size()) {}
+  ~Execution() {
+    for (HostTensor& t : values_) release(t.f32);
+    for (auto& [id, t] : fused_norms_) release(t.f32);
+  }
+  Execution(const Execution&) = delete;
+  Execution& operator=(const Execution&) = delete;
 
   std::map<std::string, HostTensor> run(const std::map<std::string, HostTensor>& inputs) {
     bind_inputs(inputs);
@@ -254,8 +260,9 @@ class Execution {
 
   // The kernels' context: the interpreter's pool and this run's scratch, grown to `floats`.
   kernels::ExecContext context(int64_t floats) {
-    if (scratch_.size() < static_cast<size_t>(floats)) scratch_.resize(static_cast<size_t>(floats));
-    return {in_.pool_.get(), scratch_.data(), static_cast<int64_t>(scratch_.size())};
+    std::vector<float>& scratch = in_.scratch_;
+    if (scratch.size() < static_cast<size_t>(floats)) scratch.resize(static_cast<size_t>(floats));
+    return {in_.pool_.get(), scratch.data(), static_cast<int64_t>(scratch.size())};
   }
   int threads() const { return in_.pool_->size(); }
 
@@ -263,8 +270,22 @@ class Execution {
     HostTensor& t = values_[static_cast<size_t>(id)];
     t.dtype = DType::kF32;
     t.shape = concrete(g_.node(id).type);
-    t.f32.assign(static_cast<size_t>(t.element_count()), 0.0f);
+    const size_t count = static_cast<size_t>(t.element_count());
+    if (t.f32.capacity() >= count) {
+      t.f32.assign(count, 0.0f);  // a loop body's value of the last iteration: its storage again
+    } else {
+      in_.buffers_.give(std::move(t.f32));
+      t.f32 = in_.buffers_.take(count);
+    }
     return t;
+  }
+
+  // A buffer of `count` zeros from the interpreter's kept ones (give it back with release).
+  std::vector<float> buffer(int64_t count) { return in_.buffers_.take(static_cast<size_t>(count)); }
+  void release(std::vector<float>& buffer) { in_.buffers_.give(std::move(buffer)); }
+  void release(ValueId id) {
+    release(values_[static_cast<size_t>(id)].f32);
+    values_[static_cast<size_t>(id)] = HostTensor{};
   }
 
   // Values defined in `nodes` are released after their last use in the block (a use inside a loop
@@ -302,7 +323,7 @@ class Execution {
         marks_[label] = value(id);
         mark_order_.push_back(label);
       }
-      for (ValueId dead : schedule[i]) values_[static_cast<size_t>(dead)] = HostTensor{};
+      for (ValueId dead : schedule[i]) release(dead);
     }
   }
 
@@ -332,7 +353,9 @@ class Execution {
       case OpKind::kAdd: return run_add(id);
       case OpKind::kAddRmsNorm: {
         HostTensor& sum = fresh(id);
-        HostTensor norm = sum;
+        HostTensor norm;
+        norm.shape = sum.shape;
+        norm.f32 = buffer(sum.element_count());
         const int64_t dim = sum.shape.back();
         kernels::add_rms_norm(floats(n.operands[0]), floats(n.operands[1]), sum.element_count() / dim, dim, floats(n.operands[2]), attr_float(n, "eps"),
                               sum.f32.data(), norm.f32.data());
@@ -460,10 +483,11 @@ class Execution {
     HostTensor& y = fresh(id);
     const int64_t heads = y.shape[1], head_dim = y.shape[2];
     const kernels::RopeParams p = rope_params_of(n, head_dim);
-    std::vector<float> scratch(static_cast<size_t>(kernels::rope_scratch_floats(seq_, head_dim)));
+    std::vector<float> scratch = buffer(kernels::rope_scratch_floats(seq_, head_dim));
     const bool tables = n.operands.size() == 4;  // constant tables folded by fold_constants
     kernels::rope(p, floats(n.operands[0]), value(n.operands[1]).i64.data(), seq_, heads, tables ? floats(n.operands[2]) : nullptr,
                   tables ? floats(n.operands[3]) : nullptr, tables ? g_.node(n.operands[2]).type.dims[0] : 0, scratch.data(), y.f32.data());
+    release(scratch);
   }
 
   void run_attention(ValueId id) {
@@ -644,7 +668,6 @@ class Execution {
   std::map<ValueId, std::map<std::string, HostTensor>> halting_results_;
   std::map<std::string, HostTensor> marks_;
   std::map<ValueId, std::vector<float>> packed_here_;
-  std::vector<float> scratch_;  // the kernels' context scratch, grown to the largest call
   std::map<ValueId, HostTensor> fused_norms_;  // add_rms_norm's normalized output, until its fused_norm runs
   int64_t seq_ = 0;
 

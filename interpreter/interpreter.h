@@ -11,6 +11,7 @@
 
 #include "graph/ir.h"
 #include "interpreter/bf16_weights.h"
+#include "interpreter/float_buffers.h"
 #include "runtime/host_tensor.h"
 #include "runtime/kernels.h"
 #include "runtime/thread_pool.h"
@@ -70,6 +71,9 @@ class Interpreter {
     int64_t group = 0;
   };
   std::map<ValueId, QuantizedLinear> quantized_;
+  // What runs compute in, kept from one run to the next (runs hold pool_lock_, one at a time).
+  mutable FloatBuffers buffers_;
+  mutable std::vector<float> scratch_;  // the kernels' context scratch, grown to the largest call
 
   const float* constant_floats(ValueId id) const;  // null for computed values
   void pack_linear_weights();

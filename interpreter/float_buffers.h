@@ -1,0 +1,29 @@
+// The float buffers an interpreter's runs hold their values in, reused from one value to the next
+// and from one run to the next. A fresh std::vector per value cost a quarter of a 2B decoder
+// layer's time at S = 256: buffers that large come from mmap, so every value paid page faults and
+// the kernel's zeroing again. Runs are serialized (Interpreter::run holds the pool lock), so the
+// buffers need no lock of their own.
+#pragma once
+
+#include <cstddef>
+#include <map>
+#include <unordered_set>
+#include <vector>
+
+namespace loopvla {
+
+class FloatBuffers {
+ public:
+  // `count` zeros: in a kept buffer with room when there is one (the smallest), else a new one.
+  std::vector<float> take(size_t count);
+  // Takes a buffer back when it is one `take` lent (the same storage: moved, never copied or
+  // regrown); anything else is freed. Small buffers are never kept: malloc serves them well.
+  void give(std::vector<float>&& buffer);
+
+ private:
+  static constexpr size_t kMinKeptFloats = size_t{1} << 14;  // 64 KiB
+  std::multimap<size_t, std::vector<float>> kept_;            // by capacity
+  std::unordered_set<const float*> lent_;
+};
+
+}  // namespace loopvla
