@@ -139,7 +139,8 @@ void Interpreter::pack_quantized_linear(ValueId id) {
   kernels::pack_quantized_linear(bytes, scale.data(), rows, cols, q.bits, q.group, q.codes.data(), q.scales.data());
 }
 
-// Precision bf16: the BF16 weight constants of linears, packed from their bits (no f32 copy).
+// Precision bf16: the BF16 weight constants of linears, packed from their bits (no f32 copy), read
+// from the file in parallel on the pool.
 void Interpreter::pack_bf16_linear_weights(const std::vector<ValueId>& block) {
   for (ValueId id : block) {
     const Node& n = graph_.node(id);
@@ -150,12 +151,7 @@ void Interpreter::pack_bf16_linear_weights(const std::vector<ValueId>& block) {
     if (weight.kind != OpKind::kWeight || packed_bf16_.count(w)) continue;
     const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
     if (ref.dtype != DType::kBF16) continue;
-    const std::span<const std::byte> bytes = resident_bytes(ref);
-    std::vector<uint16_t> bits(bytes.size() / sizeof(uint16_t));
-    std::memcpy(bits.data(), bytes.data(), bits.size() * sizeof(uint16_t));  // the mapping may be unaligned
-    std::vector<uint16_t>& packed = packed_bf16_[w];
-    packed.resize(static_cast<size_t>(kernels::packed_bf16_linear_elements(ref.shape[0], ref.shape[1])));
-    kernels::pack_bf16_linear_weights(bits.data(), ref.shape[0], ref.shape[1], packed.data());
+    packed_bf16_.emplace(w, pack_bf16_weight(ref, Bf16Packing::kBf16Gemm, pool_.get()));
   }
 }
 
@@ -169,7 +165,7 @@ void Interpreter::pack_bf16_value_weights() {
     const Node& weight = graph_.node(w);
     if (weight.kind != OpKind::kWeight || packed_bf16_values_.count(w)) return;
     const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
-    if (ref.dtype == DType::kBF16) packed_bf16_values_.emplace(w, pack_bf16_values(ref, pool_.get()));
+    if (ref.dtype == DType::kBF16) packed_bf16_values_.emplace(w, pack_bf16_weight(ref, Bf16Packing::kF32Gemm, pool_.get()));
   });
 }
 

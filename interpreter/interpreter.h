@@ -61,7 +61,7 @@ class Interpreter {
   std::map<std::string, Weight> weights_;
   std::map<ValueId, std::vector<float>> folded_;  // constants computed at load (dequantized weights)
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
-  std::map<ValueId, std::vector<uint16_t>> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
+  std::map<ValueId, PackedBuffer> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
   std::map<ValueId, PackedBuffer> packed_bf16_values_;  // precision f32: BF16 linear weights, pack_linear_bf16_values layout
   // Quantized linear weights kept quantized (kernels::pack_quantized_linear), run on the int8 GEMM.
   struct QuantizedLinear {

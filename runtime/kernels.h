@@ -226,8 +226,12 @@ inline bool mask_allows(const AttentionMask& m, int64_t i, int64_t j) {
 // out[q_len, q_heads, v_dim] = softmax(q k^T * scale + mask) v per head; query head h reads kv
 // head h / (q_heads / kv_heads) (grouped-query attention). Causal and structured masks need
 // q_len == kv_len; `none` allows cross-attention between different lengths. `scratch`:
-// attention_scratch_floats(kv_len, head_dim) (one row of scores and one head's keys transposed).
-inline int64_t attention_scratch_floats(int64_t kv_len, int64_t head_dim) { return kv_len + kv_len * head_dim; }
+// attention_scratch_floats(kv_len, head_dim): one block of queries' scores and one head's keys
+// transposed, both padded to a whole number of key blocks.
+inline constexpr int64_t kAttentionQueryBlock = 8;  // queries whose scores are computed together (at most)
+inline constexpr int64_t kAttentionKeyBlock = 32;   // keys per score tile (at most; the padding unit)
+inline int64_t attention_padded_keys(int64_t kv_len) { return (kv_len + kAttentionKeyBlock - 1) / kAttentionKeyBlock * kAttentionKeyBlock; }
+inline int64_t attention_scratch_floats(int64_t kv_len, int64_t head_dim) { return attention_padded_keys(kv_len) * (kAttentionQueryBlock + head_dim); }
 void attention(Mode mode, const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
                int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch);
 // With a context: query heads split between threads (each with its own scores and keys scratch).

@@ -133,26 +133,41 @@ TEST(KernelsIsa, Bf16ValuesInTheF32GemmGiveTheBitsOfTheirF32Values) {
   }
 }
 
+// The paths block queries and keys differently (8 or 6 queries per score tile, value tiles of 8 or
+// 4 vectors, a scalar fallback where v_dim is not a whole number of vectors): every case must give
+// the FMA paths the same bits. Lengths past one query block and one key block, none a multiple.
 TEST(KernelsIsa, AttentionOnEveryPathAndFmaPathsAgreeBitForBit) {
   const RestoreIsa restore;
-  const int64_t len = 45, q_heads = 4, kv_heads = 2;
-  for (int64_t dim : {int64_t{8}, int64_t{64}}) {
-    const auto q = random_values(static_cast<size_t>(len * q_heads * dim), 4, 2.0f);
-    const auto k = random_values(static_cast<size_t>(len * kv_heads * dim), 5, 2.0f);
-    const auto v = random_values(static_cast<size_t>(len * kv_heads * dim), 6);
-    const kernels::AttentionMask mask{kernels::MaskKind::kCausal, nullptr, false};
-    const float scale = 1.0f / std::sqrt(static_cast<float>(dim));
-    std::vector<float> ref(q.size()), fma_bits;
-    kernels::attention(Mode::kReference, q.data(), k.data(), v.data(), len, len, q_heads, kv_heads, dim, dim, scale, mask, ref.data(), nullptr);
-    std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(len, dim)));
+  const int64_t q_heads = 4, kv_heads = 2;
+  struct Case {
+    kernels::MaskKind mask;
+    int64_t q_len, kv_len, head_dim, v_dim;
+  };
+  const Case cases[] = {{kernels::MaskKind::kCausal, 45, 45, 8, 8},     {kernels::MaskKind::kCausal, 45, 45, 64, 64},
+                        {kernels::MaskKind::kCausal, 70, 70, 128, 136}, {kernels::MaskKind::kStructured, 41, 41, 64, 40},
+                        {kernels::MaskKind::kNone, 13, 37, 32, 48}};
+  for (const Case& c : cases) {
+    const auto q = random_values(static_cast<size_t>(c.q_len * q_heads * c.head_dim), 4, 2.0f);
+    const auto k = random_values(static_cast<size_t>(c.kv_len * kv_heads * c.head_dim), 5, 2.0f);
+    const auto v = random_values(static_cast<size_t>(c.kv_len * kv_heads * c.v_dim), 6);
+    std::vector<int64_t> types(static_cast<size_t>(c.kv_len), 0);
+    for (size_t i = types.size() - 9; i < types.size(); ++i) types[i] = i + 2 < types.size() ? kernels::kActionToken : kernels::kSufficiencyToken;
+    const kernels::AttentionMask mask{c.mask, c.mask == kernels::MaskKind::kStructured ? types.data() : nullptr, true};
+    const float scale = 1.0f / std::sqrt(static_cast<float>(c.head_dim));
+    const std::string name = "q_len " + std::to_string(c.q_len) + " head_dim " + std::to_string(c.head_dim) + " v_dim " + std::to_string(c.v_dim);
+    std::vector<float> ref(static_cast<size_t>(c.q_len * q_heads * c.v_dim)), fma_bits;
+    kernels::attention(Mode::kReference, q.data(), k.data(), v.data(), c.q_len, c.kv_len, q_heads, kv_heads, c.head_dim, c.v_dim, scale, mask,
+                       ref.data(), nullptr);
+    std::vector<float> scratch(static_cast<size_t>(kernels::attention_scratch_floats(c.kv_len, c.head_dim)));
     for (Isa isa : supported_paths()) {
       kernels::set_isa(isa);
-      std::vector<float> got(q.size());
-      kernels::attention(Mode::kFast, q.data(), k.data(), v.data(), len, len, q_heads, kv_heads, dim, dim, scale, mask, got.data(), scratch.data());
-      EXPECT_LE(max_relative_to_scale(got, ref), 2e-6) << kernels::isa_name(isa) << " head_dim " << dim;
+      std::vector<float> got(ref.size());
+      kernels::attention(Mode::kFast, q.data(), k.data(), v.data(), c.q_len, c.kv_len, q_heads, kv_heads, c.head_dim, c.v_dim, scale, mask,
+                         got.data(), scratch.data());
+      EXPECT_LE(max_relative_to_scale(got, ref), 2e-6) << kernels::isa_name(isa) << " " << name;
       if (!has_fma(isa)) continue;
       if (fma_bits.empty()) fma_bits = got;
-      EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa) << " head_dim " << dim;
+      EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa) << " " << name;
     }
   }
 }

@@ -1,8 +1,9 @@
-// The fast attention: per kv head the keys transposed once, scores accumulated in registers, masks
-// as plain loops, a branch-free exponential and the value rows accumulated in registers. Written
+// The fast attention: per kv head the keys transposed once, then blocks of queries: their scores
+// accumulated in register tiles, masks as plain loops, a branch-free exponential and the value rows
+// accumulated in register tiles. Written
 // with vector extensions (runtime/kernels/simd.h) for the ISA path this is compiled for (included
 // by isa_table.inc inside the path's namespace); it never allocates (the caller's scratch holds
-// one row of scores and one head's transposed keys). Bits: every chain (a score over d, a value
+// one block's rows of scores and one head's transposed keys). Bits: every chain (a score over d, a value
 // column over keys, the softmax total) runs in the same order on every path, and the scalar tails
 // spell their fused multiply-adds out (madd), so the paths with FMA (avx2, avx512, avx512bf16)
 // agree bit for bit; portable rounds products separately.
@@ -32,23 +33,50 @@ inline float madd(float a, float b, float c) {
 #endif
 }
 
-// scores[j] = sum over d of q[d] kt[d, j] for j < count (kt: keys transposed, [head_dim, kv_len]),
-// blocks of 4 vectors of keys accumulated in registers. A score's bits do not depend on `count`:
-// the vector body and the scalar tail both fuse each multiply-add (madd).
-void key_scores(const float* q, const float* kt, int64_t kv_len, int64_t count, int64_t head_dim, float* scores) {
-  int64_t j = 0;
-  for (; j + 4 * kLanes <= count; j += 4 * kLanes) {
-    Vec acc[4] = {};
-    for (int64_t d = 0; d < head_dim; ++d) {
-      const float qd = q[d];
-      for (int b = 0; b < 4; ++b) acc[b] += qd * load(kt + d * kv_len + j + b * kLanes);
+// The register tiles: a block of up to kQueryRows queries' scores against kKeyVecs vectors of keys
+// (the keys' vectors loaded once per d for all the block's queries), and up to kValueRows queries'
+// outputs over kValueVecs vectors of value columns (each value row loaded once per key for them).
+constexpr int kKeyVecs = 2;
+constexpr int64_t kKeyTile = kKeyVecs * kLanes;
+constexpr int kQueryRows = kLanes == 16 ? 8 : 6;  // 16 (of 32 zmm) / 12 (of 16) accumulators
+constexpr int kValueRows = 3;
+constexpr int kValueVecs = kLanes == 16 ? 8 : 4;  // 24 / 12 accumulators
+static_assert(kKeyTile <= kAttentionKeyBlock && kAttentionKeyBlock % kKeyTile == 0, "keys are padded to kAttentionKeyBlock");
+static_assert(kQueryRows <= kAttentionQueryBlock, "the scratch holds kAttentionQueryBlock rows of scores");
+
+// A block of queries of one head: its rows' q vectors, score rows (`stride` apart) and how many
+// keys each may see.
+struct QueryBlock {
+  const float* q[kQueryRows];
+  float* scores;
+  int64_t stride;
+  int64_t keys[kQueryRows];
+  int rows;
+};
+
+// scores[r][j] = sum over d of q_r[d] kt[d, j] for keys [j0, j0 + kKeyTile) (kt: keys transposed,
+// [head_dim][stride], zero-padded). Each score is the chain of fused multiply-adds over d = 0..
+// from 0, whichever rows and keys it is computed with.
+template <int R>
+void score_tile(const QueryBlock& b, const float* kt, int64_t head_dim, int64_t j0) {
+  Vec acc[R][kKeyVecs] = {};
+  for (int64_t d = 0; d < head_dim; ++d) {
+    Vec keys[kKeyVecs];
+    for (int v = 0; v < kKeyVecs; ++v) keys[v] = load(kt + d * b.stride + j0 + v * kLanes);
+    for (int r = 0; r < R; ++r) {
+      const float qd = b.q[r][d];
+      for (int v = 0; v < kKeyVecs; ++v) acc[r][v] += qd * keys[v];
     }
-    std::memcpy(scores + j, acc, sizeof acc);
   }
-  for (; j < count; ++j) {
-    float sum = 0;
-    for (int64_t d = 0; d < head_dim; ++d) sum = madd(q[d], kt[d * kv_len + j], sum);
-    scores[j] = sum;
+  for (int r = 0; r < R; ++r) std::memcpy(b.scores + r * b.stride + j0, acc[r], sizeof acc[r]);
+}
+
+// score_tile<R> for the block's row count (1..kQueryRows).
+template <int R = kQueryRows>
+void score_tile_rows(const QueryBlock& b, const float* kt, int64_t head_dim, int64_t j0) {
+  if constexpr (R > 0) {
+    if (b.rows == R) return score_tile<R>(b, kt, head_dim, j0);
+    score_tile_rows<R - 1>(b, kt, head_dim, j0);
   }
 }
 
@@ -93,65 +121,117 @@ void apply_mask(const AttentionMask& mask, int64_t t, int64_t kv_len, float scal
   for (int64_t j = visible; j < kv_len; ++j) scores[j] = kMasked;
 }
 
-// out[v_dim] = inv_total * sum over j of p[j] v[j * v_stride ..]: in registers when the row fits
-// eight vectors, keys with p = 0 (masked) skipped.
-void weighted_values(const float* p, const float* v, int64_t v_stride, int64_t kv_len, int64_t v_dim, float inv_total, float* out) {
-  constexpr int kMaxVecs = 8;
-  if (v_dim % kLanes == 0 && v_dim <= kMaxVecs * kLanes) {
-    const int64_t vecs = v_dim / kLanes;
-    Vec acc[kMaxVecs] = {};
-    for (int64_t j = 0; j < kv_len; ++j) {
-      if (p[j] == 0.0f) continue;
-      const float* vj = v + j * v_stride;
-      for (int64_t b = 0; b < vecs; ++b) acc[b] += p[j] * load(vj + b * kLanes);
+// out_r[c] = inv_total_r * sum over keys j of p_r[j] v[j, c] for rows r of a block and the value
+// columns [c0, c0 + V * kLanes): each output the chain of fused multiply-adds over j in order from
+// 0, keys with p = 0 (masked) skipped, then one multiply.
+template <int R, int V>
+void value_tile(const QueryBlock& b, int r0, const float* v, int64_t v_stride, int64_t c0, const float* inv_total, float* const* out) {
+  int64_t keys = 0;
+  for (int r = 0; r < R; ++r) keys = std::max(keys, b.keys[r0 + r]);
+  Vec acc[R][V] = {};
+  for (int64_t j = 0; j < keys; ++j) {
+    Vec values[V];
+    for (int i = 0; i < V; ++i) values[i] = load(v + j * v_stride + c0 + i * kLanes);
+    for (int r = 0; r < R; ++r) {
+      const float p = j < b.keys[r0 + r] ? b.scores[(r0 + r) * b.stride + j] : 0.0f;
+      if (p == 0.0f) continue;
+      for (int i = 0; i < V; ++i) acc[r][i] += p * values[i];
     }
-    for (int64_t b = 0; b < vecs; ++b) {
-      const Vec scaled = acc[b] * inv_total;
-      std::memcpy(out + b * kLanes, &scaled, sizeof scaled);
+  }
+  for (int r = 0; r < R; ++r) {
+    for (int i = 0; i < V; ++i) {
+      const Vec scaled = acc[r][i] * inv_total[r0 + r];
+      std::memcpy(out[r0 + r] + c0 + i * kLanes, &scaled, sizeof scaled);
+    }
+  }
+}
+
+// value_tile over every column of rows [r0, r0 + R): whole kValueVecs chunks, then the vectors left.
+template <int R, int V = kValueVecs>
+void value_columns(const QueryBlock& b, int r0, const float* v, int64_t v_stride, int64_t c0, int64_t vecs, const float* inv_total,
+                   float* const* out) {
+  if constexpr (V > 0) {
+    for (; vecs >= V; vecs -= V, c0 += V * kLanes) value_tile<R, V>(b, r0, v, v_stride, c0, inv_total, out);
+    value_columns<R, V - 1>(b, r0, v, v_stride, c0, vecs, inv_total, out);
+  }
+}
+
+// The block's outputs. v_dim not a whole number of vectors: one row and column at a time, the
+// same chains.
+void weighted_values(const QueryBlock& b, const float* v, int64_t v_stride, int64_t v_dim, const float* inv_total, float* const* out) {
+  if (v_dim % kLanes != 0) {
+    for (int r = 0; r < b.rows; ++r) {
+      const float* p = b.scores + r * b.stride;
+      std::fill(out[r], out[r] + v_dim, 0.0f);
+      for (int64_t j = 0; j < b.keys[r]; ++j) {
+        if (p[j] == 0.0f) continue;
+        for (int64_t d = 0; d < v_dim; ++d) out[r][d] = madd(p[j], v[j * v_stride + d], out[r][d]);
+      }
+      for (int64_t d = 0; d < v_dim; ++d) out[r][d] *= inv_total[r];
     }
     return;
   }
-  std::fill(out, out + v_dim, 0.0f);
-  for (int64_t j = 0; j < kv_len; ++j) {
-    if (p[j] == 0.0f) continue;
-    for (int64_t d = 0; d < v_dim; ++d) out[d] = madd(p[j], v[j * v_stride + d], out[d]);
-  }
-  for (int64_t d = 0; d < v_dim; ++d) out[d] *= inv_total;
+  int r0 = 0;
+  for (; r0 + kValueRows <= b.rows; r0 += kValueRows) value_columns<kValueRows>(b, r0, v, v_stride, 0, v_dim / kLanes, inv_total, out);
+  for (; r0 < b.rows; ++r0) value_columns<1>(b, r0, v, v_stride, 0, v_dim / kLanes, inv_total, out);
 }
 
-// Query heads [h_begin, h_end): each kv head's keys transposed once when its first query head comes
-// (kt[d, j]), so a query's scores are broadcast-multiply-adds over contiguous key vectors (score_j
-// = sequential sum over d of q_d k_jd); then a max-shifted softmax and the value rows accumulated.
-// A (head, query) row's bits do not depend on which heads are computed together.
+// One score row's softmax in place over its first `keys` entries (masked ones -inf -> 0), the
+// max-shifted exponentials and their total, summed in order; returns 1 / total.
+float softmax_row(const AttentionMask& mask, int64_t t, int64_t keys, float scale, float* scores) {
+  apply_mask(mask, t, keys, scale, scores);
+  float max_score = -std::numeric_limits<float>::infinity();
+  for (int64_t j = 0; j < keys; ++j) max_score = std::max(max_score, scores[j]);
+  float total = 0;
+  for (int64_t j = 0; j < keys; ++j) {
+    scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
+    total += scores[j];
+  }
+  return 1.0f / total;
+}
+
+// kv head kvh's keys transposed into kt[d, j] ([head_dim][padded keys], the padding zero).
+void transpose_keys(const float* k, int64_t kv_len, int64_t kv_heads, int64_t kvh, int64_t head_dim, float* kt) {
+  const int64_t padded = attention_padded_keys(kv_len);
+  for (int64_t j = 0; j < kv_len; ++j) {
+    const float* kj = k + (j * kv_heads + kvh) * head_dim;
+    for (int64_t d = 0; d < head_dim; ++d) kt[d * padded + j] = kj[d];
+  }
+  for (int64_t d = 0; d < head_dim; ++d) std::fill(kt + d * padded + kv_len, kt + (d + 1) * padded, 0.0f);
+}
+
+// Query heads [h_begin, h_end), in blocks of kQueryRows queries: each kv head's keys transposed
+// once when its first query head comes, so scores are broadcast-multiply-adds over contiguous key
+// vectors shared by the block's queries; then each row's max-shifted softmax, and the value rows
+// accumulated for a few queries at a time. A (head, query) row's bits depend neither on the
+// blocks nor on which heads are computed together: every score and output is the same chain.
 void attention_heads(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads, int64_t kv_heads,
                      int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out, float* scratch, int64_t h_begin,
                      int64_t h_end) {
-  const int64_t group = q_heads / kv_heads;
-  float* const scores = scratch;
-  float* const kt = scratch + kv_len;
+  const int64_t group = q_heads / kv_heads, padded = attention_padded_keys(kv_len);
+  float* const kt = scratch + kAttentionQueryBlock * padded;
   int64_t transposed = -1;  // the kv head whose keys kt holds
   for (int64_t h = h_begin; h < h_end; ++h) {
     const int64_t kvh = h / group;
-    if (kvh != transposed) {
-      for (int64_t j = 0; j < kv_len; ++j) {
-        const float* kj = k + (j * kv_heads + kvh) * head_dim;
-        for (int64_t d = 0; d < head_dim; ++d) kt[d * kv_len + j] = kj[d];
+    if (kvh != transposed) transpose_keys(k, kv_len, kv_heads, kvh, head_dim, kt);
+    transposed = kvh;
+    for (int64_t t0 = 0; t0 < q_len; t0 += kQueryRows) {
+      QueryBlock b{};
+      b.scores = scratch;
+      b.stride = padded;
+      b.rows = static_cast<int>(std::min<int64_t>(kQueryRows, q_len - t0));
+      float* rows_out[kQueryRows];
+      float inv_total[kQueryRows];
+      int64_t block_keys = 0;
+      for (int r = 0; r < b.rows; ++r) {
+        b.q[r] = q + ((t0 + r) * q_heads + h) * head_dim;
+        b.keys[r] = visible_prefix(mask, t0 + r, kv_len);
+        block_keys = std::max(block_keys, b.keys[r]);
+        rows_out[r] = out + ((t0 + r) * q_heads + h) * v_dim;
       }
-      transposed = kvh;
-    }
-    for (int64_t t = 0; t < q_len; ++t) {
-      const float* qt = q + (t * q_heads + h) * head_dim;
-      const int64_t keys = visible_prefix(mask, t, kv_len);
-      key_scores(qt, kt, kv_len, keys, head_dim, scores);
-      apply_mask(mask, t, keys, scale, scores);
-      float max_score = -std::numeric_limits<float>::infinity();
-      for (int64_t j = 0; j < keys; ++j) max_score = std::max(max_score, scores[j]);
-      float total = 0;
-      for (int64_t j = 0; j < keys; ++j) {
-        scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
-        total += scores[j];
-      }
-      weighted_values(scores, v + kvh * v_dim, kv_heads * v_dim, keys, v_dim, 1.0f / total, out + (t * q_heads + h) * v_dim);
+      for (int64_t j0 = 0; j0 < block_keys; j0 += kKeyTile) score_tile_rows(b, kt, head_dim, j0);
+      for (int r = 0; r < b.rows; ++r) inv_total[r] = softmax_row(mask, t0 + r, b.keys[r], scale, b.scores + r * padded);
+      weighted_values(b, v + kvh * v_dim, kv_heads * v_dim, v_dim, inv_total, rows_out);
     }
   }
 }

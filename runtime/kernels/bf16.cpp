@@ -34,8 +34,21 @@ void pack_bf16_linear_weights(const float* w, int64_t out, int64_t in, uint16_t*
   pack_pairs(out, in, packed, [&](int64_t o, int64_t k) { return bf16::from_float(w[o * in + k]); });
 }
 
+// pack_pairs' layout in blocks of kBlock pairs: each row's run of the block is read sequentially
+// while the block's outputs (8 KiB) stay in L1 (pair by pair, 32 rows at once, it read columns).
 void pack_bf16_linear_weights(const uint16_t* w, int64_t out, int64_t in, uint16_t* packed) {
-  pack_pairs(out, in, packed, [&](int64_t o, int64_t k) { return w[o * in + k]; });
+  constexpr int64_t kBlock = 64;
+  const int64_t pairs = bf16_pairs(in);
+  for (int64_t first = 0; first < out; first += kLinearPanel) {
+    uint16_t* panel = packed + first * pairs * 2;
+    for (int64_t p0 = 0; p0 < pairs; p0 += kBlock) {
+      const int64_t p1 = std::min(pairs, p0 + kBlock);
+      for (int64_t c = 0; c < kLinearPanel; ++c) {
+        const uint16_t* row = first + c < out ? w + (first + c) * in : nullptr;
+        for (int64_t k = 2 * p0; k < 2 * p1; ++k) panel[(k / 2 * kLinearPanel + c) * 2 + k % 2] = row != nullptr && k < in ? row[k] : uint16_t{0};
+      }
+    }
+  }
 }
 
 namespace reference {
