@@ -92,7 +92,7 @@ void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWei
 // and below, for any thread count; scratch from the context, sized by the *_context_scratch_floats.
 
 // Rows the f32 and bf16 GEMMs repack x in (a multiple of every ISA's register tile height).
-inline constexpr int64_t kGemmRowTile = 6;
+inline constexpr int64_t kGemmRowTile = 12;
 inline int64_t round_up_rows(int64_t rows) { return (rows + kGemmRowTile - 1) / kGemmRowTile * kGemmRowTile; }
 // linear with a context: x repacked once (all threads), output columns split between threads;
 // quantized weights dequantized per column tile into each thread's panel block.
@@ -148,6 +148,8 @@ void add(const float* a, const float* b, float* y, int64_t n);
 // sum = a + b and y = rms_norm(sum) * gamma, row by row (the same arithmetic as add then rms_norm).
 void add_rms_norm(const float* a, const float* b, int64_t rows, int64_t dim, const float* gamma, double eps, float* sum, float* y);
 void mul(const float* a, const float* b, float* y, int64_t n);
+// x / (1 + e^-x) with the active ISA path's exponential (within a few float ulps; the FMA paths
+// agree bit for bit): libm's expf is a call per element, which kept the MLP's activation scalar.
 void silu(const float* x, float* y, int64_t n);
 void gelu(const float* x, float* y, int64_t n);       // x * Phi(x), erf form
 void gelu_tanh(const float* x, float* y, int64_t n);  // tanh approximation

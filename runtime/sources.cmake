@@ -145,8 +145,10 @@ set(LOOPVLA_RUNTIME_HEADERS
   halting.h
   host_tensor.h
   kernels.h
+  kernels/activation_fast.inc
   kernels/attention_fast.inc
   kernels/bf16_math.h
+  kernels/fast_math.h
   kernels/gemm_bf16.inc
   kernels/gemm_driver.h
   kernels/gemm_f32.inc

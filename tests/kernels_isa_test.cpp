@@ -12,11 +12,13 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <vector>
 
 #include "runtime/dtype.h"
 #include "runtime/error.h"
 #include "runtime/kernels.h"
+#include "runtime/kernels/internal.h"
 #include "runtime/random.h"
 #include "runtime/thread_pool.h"
 #include "tests/test_util.h"
@@ -169,6 +171,31 @@ TEST(KernelsIsa, AttentionOnEveryPathAndFmaPathsAgreeBitForBit) {
       if (fma_bits.empty()) fma_bits = got;
       EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa) << " " << name;
     }
+  }
+}
+
+// silu's exponential is the paths' own: within 4 float ulps of the double-precision value (below
+// x = -88, where e^-x is clamped, within 1e-36 of a value that small), every FMA path the same bits, and an element's
+// bits the same whatever n (the vector body and the scalar tail).
+TEST(KernelsIsa, SiluIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
+  const RestoreIsa restore;
+  std::vector<float> x = random_values(4099, 9, 30.0f);
+  for (float edge : {0.0f, -0.0f, 1e-30f, -1e-30f, 87.5f, -87.5f, 100.0f, -100.0f}) x.push_back(edge);
+  std::vector<float> ref(x.size()), fma_bits;
+  kernels::reference::silu(x.data(), ref.data(), static_cast<int64_t>(x.size()));
+  for (Isa isa : supported_paths()) {
+    kernels::set_isa(isa);
+    std::vector<float> got(x.size()), tail(x.size());
+    kernels::silu(x.data(), got.data(), static_cast<int64_t>(x.size()));
+    for (size_t i = 0; i < x.size(); ++i) {
+      EXPECT_LE(std::fabs(got[i] - ref[i]), 4.0f * std::numeric_limits<float>::epsilon() * std::fabs(ref[i]) + 1e-36f)
+          << kernels::isa_name(isa) << " x " << x[i];
+    }
+    for (size_t i = 0; i < x.size(); ++i) kernels::silu(&x[i], &tail[i], 1);
+    EXPECT_TRUE(same_bits(got, tail)) << kernels::isa_name(isa) << ": one element at a time";
+    if (!has_fma(isa)) continue;
+    if (fma_bits.empty()) fma_bits = got;
+    EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa);
   }
 }
 

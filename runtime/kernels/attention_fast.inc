@@ -12,6 +12,7 @@
 #include <cstring>
 #include <limits>
 
+#include "runtime/kernels/fast_math.h"
 #include "runtime/kernels/internal.h"
 #include "runtime/kernels/simd.h"
 
@@ -19,19 +20,11 @@ namespace loopvla::kernels::LOOPVLA_ISA_NAMESPACE {
 namespace {
 namespace attention_fast {
 
+using fast_math::exp_approx;
+using fast_math::madd;
 using simd::kLanes;
 using simd::load;
 using simd::Vec;
-
-// a * b + c: fused where the path has FMA, spelled out so the compiler's contraction choices
-// (which differ between a loop's vector body and its scalar epilogue) cannot change the bits.
-inline float madd(float a, float b, float c) {
-#if defined(__FMA__)
-  return std::fma(a, b, c);
-#else
-  return a * b + c;
-#endif
-}
 
 // The register tiles: a block of up to kQueryRows queries' scores against kKeyVecs vectors of keys
 // (the keys' vectors loaded once per d for all the block's queries), and up to kValueRows queries'
@@ -85,27 +78,6 @@ void score_tile_rows(const QueryBlock& b, const float* kt, int64_t head_dim, int
 // only ever contribute exact zeros, so skipping them changes no bit.
 int64_t visible_prefix(const AttentionMask& mask, int64_t t, int64_t kv_len) {
   return mask.kind == MaskKind::kCausal ? std::min(kv_len, t + 1) : kv_len;
-}
-
-// e^x for x <= 0 (softmax after the max shift), branch-free so loops over it vectorize: x = n ln2 + r
-// with |r| <= ln2 / 2, e^r by a degree-6 polynomial (Taylor, within 2 float ulps on that range),
-// times 2^n built in the exponent bits. Below -87 the result is 2^-126 (e^x is below float's
-// normal range there); NaN stays NaN (an overflowed score must not turn into a weight).
-inline float exp_approx(float input) {
-  const float x = input > -87.0f ? input : -87.0f;  // NaN takes the clamp, then is restored below
-  const float n = std::nearbyint(x * 1.44269504088896341f);
-  const float r = madd(-n, 1.428606765330187e-06f, madd(-n, 0.693145751953125f, x));  // x - n ln2, ln2 in two parts
-  float p = 1.0f / 720.0f;
-  p = madd(p, r, 1.0f / 120.0f);
-  p = madd(p, r, 1.0f / 24.0f);
-  p = madd(p, r, 1.0f / 6.0f);
-  p = madd(p, r, 0.5f);
-  p = madd(p, r, 1.0f);
-  p = madd(p, r, 1.0f);
-  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
-  float scale;
-  std::memcpy(&scale, &bits, sizeof scale);
-  return input == input ? p * scale : input;
 }
 
 // scores[j] *= scale where query t may see key j, else -inf (the mask's cases as plain loops, so

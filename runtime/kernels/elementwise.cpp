@@ -1,8 +1,9 @@
 // Kernels with a single implementation: their cost is memory-bound and the loop is already what a
-// fast path would be.
+// fast path would be. silu is the exception: its exponential is the active ISA path's
+// (activation_fast.inc), with a double-precision reference beside it for the tests.
 #include <cmath>
 
-#include "runtime/kernels.h"
+#include "runtime/kernels/internal.h"
 
 namespace loopvla::kernels {
 
@@ -54,9 +55,15 @@ void mul(const float* a, const float* b, float* y, int64_t n) {
   for (int64_t i = 0; i < n; ++i) y[i] = a[i] * b[i];
 }
 
+void silu(const float* x, float* y, int64_t n) { fast_kernels().silu(x, y, n); }
+
+namespace reference {
+
 void silu(const float* x, float* y, int64_t n) {
-  for (int64_t i = 0; i < n; ++i) y[i] = x[i] / (1.0f + std::exp(-x[i]));
+  for (int64_t i = 0; i < n; ++i) y[i] = static_cast<float>(x[i] / (1.0 + std::exp(-static_cast<double>(x[i]))));
 }
+
+}  // namespace reference
 
 void gelu(const float* x, float* y, int64_t n) {
   for (int64_t i = 0; i < n; ++i) y[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));

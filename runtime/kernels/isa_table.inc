@@ -1,6 +1,7 @@
 // One ISA path's fast kernels: the ISA-dependent sources compiled inside the namespace the
 // including file names (LOOPVLA_ISA_NAMESPACE), for the ISA its compile options give
 // (runtime/sources.cmake), and the table runtime/kernels/isa.cpp dispatches through.
+#include "runtime/kernels/activation_fast.inc"
 #include "runtime/kernels/attention_fast.inc"
 #include "runtime/kernels/gemm_bf16.inc"
 #include "runtime/kernels/gemm_f32.inc"
@@ -20,6 +21,7 @@ const IsaKernels kTable = {
     bf16_gemm::kUsesAvx512,
     attention_fast::attention_heads,
     int8_gemm::quantize_row,
+    activation_fast::silu,
 };
 
 }  // namespace loopvla::kernels::LOOPVLA_ISA_NAMESPACE
