@@ -179,53 +179,81 @@ __mmask16 lane_mask(int64_t cols, int v) {
   return n >= 16 ? __mmask16(0xffff) : n <= 0 ? __mmask16(0) : static_cast<__mmask16>((1u << n) - 1);
 }
 
-// The VPDPBUSD register tile: 6 rows x P panels (2 zmm of 16 outputs x 4 inputs per panel and
-// quad), s32 accumulators in registers, the f32 partial sums in `part` (L1) per segment.
+// acc + the dot products of a's u8 and b's s8 quads (VPDPBUSD). Inline assembly ties acc to one
+// register: with the intrinsic GCC 12 copied every accumulator through a second register and the
+// stack on each step (half the throughput).
+inline __m512i dpbusd(__m512i acc, __m512i a, __m512i b) {
+  asm("vpdpbusd %2, %1, %0" : "+v"(acc) : "v"(a), "v"(b));
+  return acc;
+}
+
+// One segment's s32 sums (quads [q0, q1)) for 6 rows x P panels: 2 zmm of 16 outputs x 4 inputs
+// per panel and quad, 24 zmm accumulators. Nothing else is live in the loop, so the accumulators,
+// the weight vectors and the broadcast x stay in the 32 registers (with the f32 partial sums live
+// as well, GCC spilled accumulators in the loop: half the throughput).
+template <int P>
+[[gnu::always_inline]] inline void vnni_segment(const int8_t* w, int64_t panel_stride, const std::byte* x, int64_t x_stride, int64_t q0,
+                                                int64_t q1, __m512i (&acc)[kTileRows][2 * P]) {
+  constexpr int V = 2 * P;
+#pragma GCC unroll 8
+  for (int r = 0; r < kTileRows; ++r) {
+#pragma GCC unroll 8
+    for (int v = 0; v < V; ++v) acc[r][v] = _mm512_setzero_si512();
+  }
+  for (int64_t q = q0; q < q1; ++q) {
+    __m512i b[V];
+#pragma GCC unroll 8
+    for (int v = 0; v < V; ++v) b[v] = _mm512_loadu_si512(w + (v / 2) * panel_stride + q * kQuadBytes + (v % 2) * 64);
+#pragma GCC unroll 8
+    for (int r = 0; r < kTileRows; ++r) {
+      const __m512i a = _mm512_set1_epi32(load_at<int32_t>(x + r * x_stride + 4 * q));
+#pragma GCC unroll 8
+      for (int v = 0; v < V; ++v) acc[r][v] = dpbusd(acc[r][v], a, b[v]);
+    }
+  }
+}
+
+// The VPDPBUSD register tile: per segment the s32 sums in registers (vnni_segment), then folded
+// into the f32 partial sums `part` (L1; loaded from y unless `first`, stored back unless `last`).
 template <int P>
 void vnni_tile(const Tile& t, int64_t q0, int64_t nq, bool first, bool last, int64_t row0, int rows) {
   constexpr int V = 2 * P;
   __mmask16 mask[V];
   for (int v = 0; v < V; ++v) mask[v] = lane_mask(t.width, v);
-  __m512 part[kTileRows][V];
-  int32_t z[kTileRows];
+  alignas(64) float part[kTileRows][kTileOutputs];
   for (int r = 0; r < kTileRows; ++r) {
-    z[r] = t.row_zero(row0 + r);
-    for (int v = 0; v < V; ++v) part[r][v] = (first || r >= rows) ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(mask[v], t.y + r * t.ldy + v * 16);
+    for (int v = 0; v < V; ++v) {
+      const __m512 p = (first || r >= rows) ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(mask[v], t.y + r * t.ldy + v * 16);
+      _mm512_store_ps(part[r] + v * 16, p);
+    }
   }
   const std::byte* x = t.qx.codes + row0 * t.qx.stride;
   for (int64_t s0 = q0; s0 < q0 + nq; s0 += t.p.segment_quads) {
     const int64_t s1 = std::min(s0 + t.p.segment_quads, q0 + nq), segment = s0 / t.p.segment_quads;
     __m512i acc[kTileRows][V];
-    for (int r = 0; r < kTileRows; ++r) {
-      for (int v = 0; v < V; ++v) acc[r][v] = _mm512_setzero_si512();
-    }
-    for (int64_t q = s0; q < s1; ++q) {
-      __m512i b[V];
-      for (int v = 0; v < V; ++v) b[v] = _mm512_loadu_si512(t.w + (v / 2) * t.panel_stride + q * kQuadBytes + (v % 2) * 64);
-      for (int r = 0; r < kTileRows; ++r) {
-        const __m512i a = _mm512_set1_epi32(load_at<int32_t>(x + r * t.qx.stride + 4 * q));
-        for (int v = 0; v < V; ++v) acc[r][v] = _mm512_dpbusd_epi32(acc[r][v], a, b[v]);
-      }
-    }
+    vnni_segment<P>(t.w, t.panel_stride, x, t.qx.stride, s0, s1, acc);
     __m512i sums[V];
     __m512 scales[V];
     for (int v = 0; v < V; ++v) {
       sums[v] = _mm512_loadu_si512(t.column_sums + (segment * kTileOutputs + v * 16) * 4);
       scales[v] = _mm512_loadu_ps(t.segment_scales(segment, v / 2) + (v % 2) * 16);
     }
+#pragma GCC unroll 8
     for (int r = 0; r < kTileRows; ++r) {
-      const __m512i zr = _mm512_set1_epi32(z[r]);
+      const __m512i zr = _mm512_set1_epi32(t.row_zero(row0 + r));
+#pragma GCC unroll 8
       for (int v = 0; v < V; ++v) {
         const __m512i exact = _mm512_sub_epi32(acc[r][v], _mm512_mullo_epi32(zr, sums[v]));
         // (the maskz form: GCC 12 warns falsely about the plain one's undefined source)
-        part[r][v] = _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(__mmask16(0xffff), exact), scales[v], part[r][v]);
+        const __m512 p = _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(__mmask16(0xffff), exact), scales[v], _mm512_load_ps(part[r] + v * 16));
+        _mm512_store_ps(part[r] + v * 16, p);
       }
     }
   }
   for (int r = 0; r < rows; ++r) {
     const __m512 s = _mm512_set1_ps(t.row_scale(row0 + r));
     for (int v = 0; v < V; ++v) {
-      __m512 out = part[r][v];
+      __m512 out = _mm512_load_ps(part[r] + v * 16);
       if (last) out = _mm512_fmadd_ps(out, s, t.bias != nullptr ? _mm512_maskz_loadu_ps(mask[v], t.bias + v * 16) : _mm512_setzero_ps());
       _mm512_mask_storeu_ps(t.y + r * t.ldy + v * 16, mask[v], out);
     }
