@@ -8,8 +8,9 @@
 //   int4  the same with int4:g32 weights unpacked to s8 per column tile
 // Prints GFLOP/s (median of the repetitions, nominal 2*M*K*N flops) and the throughput ratios
 // int8/bf16, int8/f32, bf16/f32 of the same path in the same run.
-//   bench_gemm [REPEATS] [--quick] [--threads N] [--isa NAME]
-//   (--quick: small shapes only; default 2 threads and every supported path)
+//   bench_gemm [REPEATS] [--quick] [--threads N] [--isa NAME] [--rows M]...
+//   (--quick: small shapes only; default 2 threads, every supported path, M = 256; each --rows
+//   adds a sequence length M, measured in turn: 64 and 1024 bracket the control steps)
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -28,12 +29,12 @@ using namespace loopvla;
 
 struct Shape {
   const char* name;
-  int64_t rows, in, out;
+  int64_t in, out;
   bool small;
 };
 constexpr Shape kShapes[] = {
-    {"small.mlp_up", 256, 256, 1536, true}, {"small.down", 256, 768, 256, true}, {"2b.qkv", 256, 2048, 4096, false},
-    {"2b.o", 256, 2048, 2048, false},       {"2b.gate_up", 256, 2048, 12288, false}, {"2b.down", 256, 6144, 2048, false},
+    {"small.mlp_up", 256, 1536, true}, {"small.down", 768, 256, true}, {"2b.qkv", 2048, 4096, false},
+    {"2b.o", 2048, 2048, false},       {"2b.gate_up", 2048, 12288, false}, {"2b.down", 6144, 2048, false},
 };
 
 std::vector<float> random_values(int64_t n, uint64_t seed) {
@@ -73,15 +74,15 @@ struct Quantized {
   }
 };
 
-// The four weight forms of one shape, packed once.
+// The four weight forms of one shape, packed once, and `rows` rows of x.
 struct Operands {
   std::vector<float> x, packed, y;
   std::vector<uint16_t> packed_bf16;
   kernels::LinearWeights f32, bf16;
   Quantized int8, int4;
-  explicit Operands(const Shape& s)
-      : x(random_values(s.rows * s.in, 1)), packed(static_cast<size_t>(kernels::packed_linear_floats(s.out, s.in))),
-        y(static_cast<size_t>(s.rows * s.out)), packed_bf16(static_cast<size_t>(kernels::packed_bf16_linear_elements(s.out, s.in))),
+  Operands(const Shape& s, int64_t rows)
+      : x(random_values(rows * s.in, 1)), packed(static_cast<size_t>(kernels::packed_linear_floats(s.out, s.in))),
+        y(static_cast<size_t>(rows * s.out)), packed_bf16(static_cast<size_t>(kernels::packed_bf16_linear_elements(s.out, s.in))),
         int8(s, 8, s.in), int4(s, 4, 32) {
     const auto w = random_values(s.out * s.in, 2);
     kernels::pack_linear_weights(w.data(), s.out, s.in, packed.data());
@@ -91,12 +92,12 @@ struct Operands {
   }
 };
 
-void bench_shape(const Shape& s, const kernels::ExecContext& context, int repeats) {
-  Operands o(s);
+void bench_shape(const Shape& s, int64_t rows, const kernels::ExecContext& context, int repeats) {
+  Operands o(s, rows);
   auto gflops = [&](const kernels::LinearWeights& weights) {
     const double seconds =
-        median_seconds([&] { kernels::linear(kernels::Mode::kFast, o.x.data(), s.rows, s.in, weights, s.out, nullptr, o.y.data(), context); }, repeats);
-    return 2.0 * static_cast<double>(s.rows * s.in * s.out) / 1e9 / seconds;
+        median_seconds([&] { kernels::linear(kernels::Mode::kFast, o.x.data(), rows, s.in, weights, s.out, nullptr, o.y.data(), context); }, repeats);
+    return 2.0 * static_cast<double>(rows * s.in * s.out) / 1e9 / seconds;
   };
   const double f32 = gflops(o.f32), bf16 = gflops(o.bf16), int8 = gflops(o.int8.weights), int4 = gflops(o.int4.weights);
   std::printf("  %-13s %7.1f %7.1f %7.1f %7.1f | %6.2fx %6.2fx %6.2fx\n", s.name, f32, bf16, int8, int4, int8 / bf16, int8 / f32, bf16 / f32);
@@ -109,6 +110,7 @@ int main(int argc, char** argv) {
   int repeats = 7, threads = 2;
   bool quick = false;
   std::vector<kernels::Isa> paths;
+  std::vector<int64_t> row_counts;
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -116,12 +118,15 @@ int main(int argc, char** argv) {
         quick = true;
       } else if (a == "--threads" && i + 1 < argc) {
         threads = std::atoi(argv[++i]);
+      } else if (a == "--rows" && i + 1 < argc) {
+        row_counts.push_back(std::max(1, std::atoi(argv[++i])));
       } else if (a == "--isa" && i + 1 < argc) {
         paths.push_back(kernels::parse_isa(argv[++i]));
       } else {
         repeats = std::max(1, std::atoi(argv[i]));
       }
     }
+    if (row_counts.empty()) row_counts.push_back(256);
     if (paths.empty()) {
       for (kernels::Isa isa : kernels::kAllIsas) {
         if (kernels::isa_supported(isa)) paths.push_back(isa);
@@ -129,16 +134,20 @@ int main(int argc, char** argv) {
     }
     ThreadPool pool(threads);
     int64_t floats = 0;
-    for (const Shape& s : kShapes) floats = std::max(floats, kernels::linear_context_scratch_floats(s.rows, s.in, pool.size()));
+    const int64_t most_rows = *std::max_element(row_counts.begin(), row_counts.end());
+    for (const Shape& s : kShapes) floats = std::max(floats, kernels::linear_context_scratch_floats(most_rows, s.in, pool.size()));
     std::vector<float> scratch(static_cast<size_t>(floats));
     const kernels::ExecContext context{&pool, scratch.data(), floats};
-    std::printf("M = 256, %d thread(s); GFLOP/s (median of %d), then throughput ratios in the same run\n", pool.size(), repeats);
+    std::printf("%d thread(s); GFLOP/s (median of %d), then throughput ratios in the same run\n", pool.size(), repeats);
     for (kernels::Isa isa : paths) {
       kernels::set_isa(isa);
       std::printf("path %s (bf16 GEMM on %s)\n", kernels::isa_name(isa), kernels::bf16_gemm_uses_avx512() ? "AVX512-BF16" : "portable code");
-      std::printf("  %-13s %7s %7s %7s %7s | %7s %7s %7s\n", "shape", "f32", "bf16", "int8", "int4g32", "i8/bf16", "i8/f32", "bf16/f32");
-      for (const Shape& s : kShapes) {
-        if (!quick || s.small) bench_shape(s, context, repeats);
+      for (const int64_t rows : row_counts) {
+        std::printf("  M = %-9lld %7s %7s %7s %7s | %7s %7s %7s\n", static_cast<long long>(rows), "f32", "bf16", "int8", "int4g32", "i8/bf16",
+                    "i8/f32", "bf16/f32");
+        for (const Shape& s : kShapes) {
+          if (!quick || s.small) bench_shape(s, rows, context, repeats);
+        }
       }
     }
   } catch (const InputError& e) {
