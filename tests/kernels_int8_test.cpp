@@ -147,6 +147,50 @@ TEST(KernelsInt8, ActivationCodesFollowTheDocumentedScheme) {
   kernels::set_isa(kernels::best_isa());
 }
 
+// Rows that probe each step of the scheme, on every path (the AVX-512 paths quantize 16 lanes at
+// a time, with a masked tail): ties of the rounding (s = 1, so x * inv lands on k + 0.5), rows
+// with no positive or no negative value, signed zeros, NaN (skipped by the range, code 0),
+// infinities, and random rows of every length modulo 16.
+TEST(KernelsInt8, ActivationCodesAreTheSameOnEveryPathAtTheEdges) {
+  const float nan = std::nanf(""), inf = INFINITY;
+  std::vector<std::vector<float>> rows = {
+      {0.0f, 255.0f, 0.5f, 1.5f, 2.5f, 3.5f, 100.5f, 254.5f, -0.0f, 17.5f, 18.5f, 0.5f, 1.5f, 2.5f, 3.5f, 4.5f, 5.5f, 6.5f, 7.5f},
+      {-255.0f, -0.5f, -1.5f, -2.5f, -0.0f, -100.5f, -254.5f, -3.5f, -4.5f, -5.5f, -6.5f, -7.5f, -8.5f, -9.5f, -10.5f, -11.5f, -12.5f},
+      {nan, 1.0f, -1.0f, nan, 0.25f, -0.75f, nan},
+      std::vector<float>(40, 0.0f),
+      std::vector<float>(21, -0.0f),
+      {inf, 1.0f, -2.0f, 3.0f},
+      {-inf, 1.0f, -2.0f, 3.0f},
+  };
+  for (int64_t n = 1; n <= 48; ++n) rows.push_back(random_values(static_cast<size_t>(n), 100 + static_cast<uint64_t>(n), 2.5f, 0.7f));
+  for (kernels::Isa isa : kernels::kAllIsas) {
+    if (!kernels::isa_supported(isa)) continue;
+    kernels::set_isa(isa);
+    for (const auto& x : rows) {
+      const auto in = static_cast<int64_t>(x.size());
+      std::vector<uint8_t> q(static_cast<size_t>(kernels::quantized_quads(in) * 4), 0xaa);
+      float s = 0;
+      int32_t z = -1;
+      kernels::quantize_activation_row(x.data(), in, q.data(), &s, &z);
+      const RowCodes want = reference_codes(x.data(), in);
+      ASSERT_EQ(std::memcmp(&s, &want.s, sizeof s), 0) << kernels::isa_name(isa) << " row of " << in << ": scale " << s << " vs " << want.s;
+      ASSERT_EQ(z, want.z) << kernels::isa_name(isa) << " row of " << in;
+      for (int64_t k = 0; k < in; ++k) {
+        ASSERT_EQ(q[static_cast<size_t>(k)], want.q[static_cast<size_t>(k)]) << kernels::isa_name(isa) << " row of " << in << " k " << k << " x " << x[static_cast<size_t>(k)];
+      }
+      for (auto k = static_cast<size_t>(in); k < q.size(); ++k) ASSERT_EQ(q[k], 0) << "the padding of the last quad";
+    }
+  }
+  kernels::set_isa(kernels::best_isa());
+  // The ties round to even, as the scheme says (row 0: s = 1, z = 0; row 1: s = 1, z = 255).
+  const RowCodes ties = reference_codes(rows[0].data(), static_cast<int64_t>(rows[0].size()));
+  EXPECT_EQ(ties.s, 1.0f);
+  EXPECT_EQ((std::vector<int>(ties.q.begin(), ties.q.begin() + 8)), (std::vector<int>{0, 255, 0, 2, 2, 4, 100, 254}));
+  const RowCodes negative = reference_codes(rows[1].data(), static_cast<int64_t>(rows[1].size()));
+  EXPECT_EQ(negative.z, 255);
+  EXPECT_EQ((std::vector<int>(negative.q.begin(), negative.q.begin() + 4)), (std::vector<int>{0, 255, 253, 253}));
+}
+
 TEST(KernelsInt8, MatchesAFloat64EvaluationOfTheScheme) {
   for (const Case& c : kCases) {
     QuantizedWeight w(c.bits, c.out, c.in, c.group, static_cast<uint64_t>(c.in + c.out));

@@ -18,8 +18,10 @@
 #include "runtime/kernels/gemm_driver.h"
 #include "runtime/kernels/internal.h"
 
-#if defined(__AVX512VNNI__) && defined(__AVX512BW__) && defined(__AVX512F__)
+#if defined(__AVX512F__)
 #include <immintrin.h>
+#endif
+#if defined(__AVX512VNNI__) && defined(__AVX512BW__) && defined(__AVX512F__)
 #define LOOPVLA_AVX512_VNNI 1
 #endif
 
@@ -47,27 +49,88 @@ void store_at(std::byte* p, T v) {
   std::memcpy(p, &v, sizeof v);
 }
 
-// quantize_activation_row's scheme (kernels.h), written so every ISA gives the same bits.
-void quantize_row(const float* x, int64_t in, uint8_t* q, float* scale, int32_t* zero) {
+// quantize_activation_row's scheme (kernels.h), written so every ISA gives the same bits: the
+// scalar steps below, and on AVX-512 the same steps 16 lanes at a time. The range is exact either
+// way (the minimum of the same values, NaN skipped: every comparison with it is false; a lane
+// starts at +0 like the scalar loop, and -0 never replaces it), and each code is the same
+// correctly rounded multiply, round-to-nearest-even and add, clamped alike (VMAXPS(t, 0) gives 0
+// for NaN as `t >= 0 ? t : 0` does; -0 and +0 both become code 0).
+struct RowScale {
+  float s, inv, zf;
+};
+RowScale row_scale(float lo, float hi) {
+  const float range = hi - lo;
+  const float s = range > 0.0f ? range / 255.0f : 1.0f;
+  const float inv = 1.0f / s;
+  const float zf = std::nearbyint(-lo * inv);
+  return {s, inv, zf > 255.0f ? 255.0f : zf};  // (cannot exceed 255 but for rounding at the edge)
+}
+
+#if defined(__AVX512F__) && defined(__AVX512BW__)
+// (The maskz forms with all lanes throughout: GCC 12 warns falsely about the plain intrinsics'
+// undefined sources.)
+constexpr __mmask16 kAllLanes = 0xffff;
+__mmask16 tail_mask(int64_t n) { return n >= 16 ? kAllLanes : static_cast<__mmask16>((1u << n) - 1); }
+
+void row_range(const float* x, int64_t in, float* lo_out, float* hi_out) {
+  __m512 lo = _mm512_setzero_ps(), hi = _mm512_setzero_ps();
+  for (int64_t k = 0; k < in; k += 16) {
+    // (the tail's absent lanes load 0, which changes neither: lo <= 0 <= hi throughout)
+    const __m512 v = _mm512_maskz_loadu_ps(tail_mask(in - k), x + k);
+    lo = _mm512_maskz_min_ps(kAllLanes, v, lo);  // v < lo ? v : lo
+    hi = _mm512_maskz_max_ps(kAllLanes, v, hi);  // v > hi ? v : hi
+  }
+  alignas(64) float lanes_lo[16], lanes_hi[16];
+  _mm512_store_ps(lanes_lo, lo);
+  _mm512_store_ps(lanes_hi, hi);
+  float l = 0.0f, h = 0.0f;
+  for (int i = 0; i < 16; ++i) {
+    l = lanes_lo[i] < l ? lanes_lo[i] : l;
+    h = lanes_hi[i] > h ? lanes_hi[i] : h;
+  }
+  *lo_out = l;
+  *hi_out = h;
+}
+
+void row_codes(const float* x, int64_t in, const RowScale& rs, uint8_t* q) {
+  const __m512 inv = _mm512_set1_ps(rs.inv), zf = _mm512_set1_ps(rs.zf), top = _mm512_set1_ps(255.0f);
+  for (int64_t k = 0; k < in; k += 16) {
+    const __mmask16 m = tail_mask(in - k);
+    const __m512 v = _mm512_maskz_loadu_ps(m, x + k);
+    const __m512 rounded = _mm512_maskz_roundscale_ps(kAllLanes, _mm512_mul_ps(v, inv), _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m512 t = _mm512_maskz_min_ps(kAllLanes, _mm512_maskz_max_ps(kAllLanes, _mm512_add_ps(rounded, zf), _mm512_setzero_ps()), top);
+    _mm512_mask_cvtepi32_storeu_epi8(q + k, m, _mm512_maskz_cvttps_epi32(kAllLanes, t));
+  }
+}
+#else
+void row_range(const float* x, int64_t in, float* lo_out, float* hi_out) {
   float lo = 0.0f, hi = 0.0f;
   for (int64_t k = 0; k < in; ++k) {
     lo = x[k] < lo ? x[k] : lo;
     hi = x[k] > hi ? x[k] : hi;
   }
-  const float range = hi - lo;
-  const float s = range > 0.0f ? range / 255.0f : 1.0f;
-  const float inv = 1.0f / s;
-  float zf = std::nearbyint(-lo * inv);
-  zf = zf > 255.0f ? 255.0f : zf;  // (cannot exceed 255 but for rounding at the edge)
+  *lo_out = lo;
+  *hi_out = hi;
+}
+
+void row_codes(const float* x, int64_t in, const RowScale& rs, uint8_t* q) {
   for (int64_t k = 0; k < in; ++k) {
-    float t = std::nearbyint(x[k] * inv) + zf;
+    float t = std::nearbyint(x[k] * rs.inv) + rs.zf;
     t = t >= 0.0f ? t : 0.0f;  // NaN to 0 too
     t = t <= 255.0f ? t : 255.0f;
     q[k] = static_cast<uint8_t>(t);
   }
+}
+#endif
+
+void quantize_row(const float* x, int64_t in, uint8_t* q, float* scale, int32_t* zero) {
+  float lo = 0.0f, hi = 0.0f;
+  row_range(x, in, &lo, &hi);
+  const RowScale rs = row_scale(lo, hi);
+  row_codes(x, in, rs, q);
   for (int64_t k = in; k < quantized_quads(in) * 4; ++k) q[k] = 0;
-  *scale = s;
-  *zero = static_cast<int32_t>(zf);
+  *scale = rs.s;
+  *zero = static_cast<int32_t>(rs.zf);
 }
 
 // x quantized: `rows` rows (a multiple of kTileRows; rows past `valid` all zero codes) of
