@@ -336,35 +336,65 @@ void run_tile(const Tile& t, int64_t q0, int64_t nq, bool first, bool last, int6
 #endif
 }
 
-// The tile's codes as s8: int8 in place; int4 expanded, each byte into two signed nibbles (low
-// first), into `scratch`.
+// Expands n bytes of int4 codes into 2n s8 codes, each byte into two signed nibbles (low first).
+void unpack_int4(const uint8_t* src, int64_t n, int8_t* dst) {
+  int64_t m = 0;
+#if defined(__AVX512F__) && defined(__AVX512BW__)
+  // 32 bytes at a time: each widened to a 16-bit word whose low byte gets the low nibble and
+  // high byte the high one (little-endian: dst[2m], dst[2m + 1]), then signed as below.
+  const __m512i low = _mm512_set1_epi16(0x000f), high = _mm512_set1_epi16(0x0f00), eight = _mm512_set1_epi8(8);
+  for (; m + 32 <= n; m += 32) {
+    const __m512i w = _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(src + m)));
+    const __m512i nibbles = _mm512_or_si512(_mm512_and_si512(w, low), _mm512_and_si512(_mm512_slli_epi16(w, 4), high));
+    _mm512_storeu_si512(dst + 2 * m, _mm512_sub_epi8(_mm512_xor_si512(nibbles, eight), eight));
+  }
+#endif
+  for (; m < n; ++m) {
+    const int lo = src[m] & 0xf, hi = src[m] >> 4;
+    dst[2 * m] = static_cast<int8_t>((lo ^ 8) - 8);
+    dst[2 * m + 1] = static_cast<int8_t>((hi ^ 8) - 8);
+  }
+}
+
+// The tile's codes as s8: int8 in place; int4 expanded into `scratch`.
 const int8_t* tile_codes(const Problem& p, const gemm::ColumnTile& c, std::byte* scratch) {
   const int64_t panel_bytes = p.quads * kQuadBytes;
   if (p.q.bits == 8) return reinterpret_cast<const int8_t*>(p.q.codes) + c.panel * panel_bytes;
-  const uint8_t* src = p.q.codes + c.panel * panel_bytes / 2;
   auto* dst = reinterpret_cast<int8_t*>(scratch);
-  for (int64_t m = 0; m < c.panels * panel_bytes / 2; ++m) {
-    const int low = src[m] & 0xf, high = src[m] >> 4;
-    dst[2 * m] = static_cast<int8_t>((low ^ 8) - 8);
-    dst[2 * m + 1] = static_cast<int8_t>((high ^ 8) - 8);
-  }
+  unpack_int4(p.q.codes + c.panel * panel_bytes / 2, c.panels * panel_bytes / 2, dst);
   return dst;
 }
 
-// Column sums [segment][64] of the tile's codes into `out` (int32).
+// Column sums [segment][64] of the tile's codes into `out` (int32): per output the sum of its
+// codes over the segment (absent panels: 0). On VNNI, VPDPBUSD with u8 ones sums each output's
+// quad in its lane (the same exact integers), two quads in flight.
 void column_sums(const Problem& p, const int8_t* w, int panels, std::byte* out) {
   for (int64_t segment = 0; segment < p.segments(); ++segment) {
     const int64_t s0 = segment * p.segment_quads, s1 = std::min(s0 + p.segment_quads, p.quads);
     for (int panel = 0; panel < kTilePanels; ++panel) {
+      std::byte* sums = out + (segment * kTileOutputs + panel * kLinearPanel) * 4;
+      const int8_t* wp = w + panel * p.quads * kQuadBytes;
+      if (panel >= panels) {
+        std::memset(sums, 0, kLinearPanel * 4);
+        continue;
+      }
+#if defined(LOOPVLA_AVX512_VNNI)
+      const __m512i ones = _mm512_set1_epi8(1);
+      __m512i acc[4] = {_mm512_setzero_si512(), _mm512_setzero_si512(), _mm512_setzero_si512(), _mm512_setzero_si512()};
+      for (int64_t q = s0; q < s1; ++q) {
+        const int odd = static_cast<int>(q & 1) * 2;
+        acc[odd] = dpbusd(acc[odd], ones, _mm512_loadu_si512(wp + q * kQuadBytes));
+        acc[odd + 1] = dpbusd(acc[odd + 1], ones, _mm512_loadu_si512(wp + q * kQuadBytes + 64));
+      }
+      _mm512_storeu_si512(sums, _mm512_add_epi32(acc[0], acc[2]));
+      _mm512_storeu_si512(sums + 64, _mm512_add_epi32(acc[1], acc[3]));
+#else
       int32_t lanes[kQuadBytes] = {};
-      for (int64_t q = s0; q < s1 && panel < panels; ++q) {
-        const int8_t* wq = w + panel * p.quads * kQuadBytes + q * kQuadBytes;
-        for (int64_t i = 0; i < kQuadBytes; ++i) lanes[i] += wq[i];
+      for (int64_t q = s0; q < s1; ++q) {
+        for (int64_t i = 0; i < kQuadBytes; ++i) lanes[i] += wp[q * kQuadBytes + i];
       }
-      for (int64_t c = 0; c < kLinearPanel; ++c) {
-        const int32_t sum = lanes[4 * c] + lanes[4 * c + 1] + lanes[4 * c + 2] + lanes[4 * c + 3];
-        store_at(out + (segment * kTileOutputs + panel * kLinearPanel + c) * 4, sum);
-      }
+      for (int64_t c = 0; c < kLinearPanel; ++c) store_at(sums + c * 4, lanes[4 * c] + lanes[4 * c + 1] + lanes[4 * c + 2] + lanes[4 * c + 3]);
+#endif
     }
   }
 }
