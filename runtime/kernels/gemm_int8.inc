@@ -166,6 +166,10 @@ struct Problem {
   int64_t segment_quads;  // int8: kBlockQuads; int4: one scale group
   int64_t segments() const { return (quads + segment_quads - 1) / segment_quads; }
   int64_t groups() const { return in / q.group; }
+  // Whether a segment's s32 sums and zero-point terms are below 2^24 (|x code| <= 255, |weight
+  // code| <= 128 or 8), so that float(sum) - z * float(column sum) in f32 is exact: the same
+  // value as float(sum - z * column sum), one fused step instead of an integer multiply.
+  bool float_exact() const { return segment_quads * 4 * 255 * (q.bits == 8 ? 128 : 8) < (int64_t{1} << 24); }
   // Working bytes of one column tile: int4 codes unpacked to s8, then the column sums.
   int64_t unpacked_bytes() const { return q.bits == 4 ? kTilePanels * quads * kQuadBytes : 0; }
   int64_t tile_scratch_bytes() const { return unpacked_bytes() + segments() * kTileOutputs * static_cast<int64_t>(sizeof(int32_t)); }
@@ -276,6 +280,35 @@ template <int P>
   }
 }
 
+// part[r] = fma(float(acc[r] - z[r] * column sums), scales, part[r]) for one segment.
+template <int P>
+[[gnu::always_inline]] inline void fold_segment(const Tile& t, const __m512i (&acc)[kTileRows][2 * P], int64_t segment, int64_t row0,
+                                                float (&part)[kTileRows][kTileOutputs]) {
+  constexpr int V = 2 * P;
+  // (the maskz forms: GCC 12 warns falsely about the plain ones' undefined sources)
+  constexpr __mmask16 all = 0xffff;
+  __m512i sums[V];
+  __m512 sums_f[V], scales[V];
+  for (int v = 0; v < V; ++v) {
+    sums[v] = _mm512_loadu_si512(t.column_sums + (segment * kTileOutputs + v * 16) * 4);
+    sums_f[v] = _mm512_maskz_cvtepi32_ps(all, sums[v]);
+    scales[v] = _mm512_loadu_ps(t.segment_scales(segment, v / 2) + (v % 2) * 16);
+  }
+  const bool float_exact = t.p.float_exact();
+#pragma GCC unroll 8
+  for (int r = 0; r < kTileRows; ++r) {
+    const int32_t z = t.row_zero(row0 + r);
+    const __m512i zi = _mm512_set1_epi32(z);
+    const __m512 zf = _mm512_set1_ps(static_cast<float>(z));
+#pragma GCC unroll 8
+    for (int v = 0; v < V; ++v) {
+      const __m512 exact = float_exact ? _mm512_fnmadd_ps(zf, sums_f[v], _mm512_maskz_cvtepi32_ps(all, acc[r][v]))
+                                       : _mm512_maskz_cvtepi32_ps(all, _mm512_sub_epi32(acc[r][v], _mm512_mullo_epi32(zi, sums[v])));
+      _mm512_store_ps(part[r] + v * 16, _mm512_fmadd_ps(exact, scales[v], _mm512_load_ps(part[r] + v * 16)));
+    }
+  }
+}
+
 // The VPDPBUSD register tile: per segment the s32 sums in registers (vnni_segment), then folded
 // into the f32 partial sums `part` (L1; loaded from y unless `first`, stored back unless `last`).
 template <int P>
@@ -295,23 +328,7 @@ void vnni_tile(const Tile& t, int64_t q0, int64_t nq, bool first, bool last, int
     const int64_t s1 = std::min(s0 + t.p.segment_quads, q0 + nq), segment = s0 / t.p.segment_quads;
     __m512i acc[kTileRows][V];
     vnni_segment<P>(t.w, t.panel_stride, x, t.qx.stride, s0, s1, acc);
-    __m512i sums[V];
-    __m512 scales[V];
-    for (int v = 0; v < V; ++v) {
-      sums[v] = _mm512_loadu_si512(t.column_sums + (segment * kTileOutputs + v * 16) * 4);
-      scales[v] = _mm512_loadu_ps(t.segment_scales(segment, v / 2) + (v % 2) * 16);
-    }
-#pragma GCC unroll 8
-    for (int r = 0; r < kTileRows; ++r) {
-      const __m512i zr = _mm512_set1_epi32(t.row_zero(row0 + r));
-#pragma GCC unroll 8
-      for (int v = 0; v < V; ++v) {
-        const __m512i exact = _mm512_sub_epi32(acc[r][v], _mm512_mullo_epi32(zr, sums[v]));
-        // (the maskz form: GCC 12 warns falsely about the plain one's undefined source)
-        const __m512 p = _mm512_fmadd_ps(_mm512_maskz_cvtepi32_ps(__mmask16(0xffff), exact), scales[v], _mm512_load_ps(part[r] + v * 16));
-        _mm512_store_ps(part[r] + v * 16, p);
-      }
-    }
+    fold_segment<P>(t, acc, segment, row0, part);
   }
   for (int r = 0; r < rows; ++r) {
     const __m512 s = _mm512_set1_ps(t.row_scale(row0 + r));
