@@ -1,15 +1,17 @@
 // The int8 x int8 GEMM (scheme in runtime/kernels.h, quantize_activation_row): each row of x is
-// quantized to u8 codes with a scale and zero point, the weight codes (pack_quantized_linear's
-// VNNI order; int4 unpacked to s8 per column tile) are multiplied in s32 per segment, the zero
-// point is removed with the codes' column sums (exact integers), and the segment sums are rescaled
-// in f32 with fused multiply-adds. The loop nest is gemm_driver.h's: column tiles of 2 panels
-// (each thread a contiguous range) -> k blocks of one int8 segment (2048 inputs: the tile's 128 KB
-// of codes stay in L2) -> row tiles of 6 rows.
+// quantized to u8 codes with a scale and zero point (16 lanes at a time on AVX-512), the weight
+// codes (pack_quantized_linear's VNNI order; int4 unpacked to s8 per column tile) are multiplied
+// in s32 per segment, the zero point is removed with the codes' column sums (exact integers,
+// computed per column tile: on VNNI one VPDPBUSD with u8 ones per 64 codes, 1/M of the GEMM's
+// work), and the segment sums are rescaled in f32 with fused multiply-adds. The loop nest is
+// gemm_driver.h's: column tiles of 2 panels (each thread a contiguous range) -> k blocks of one
+// int8 segment (2048 inputs: the tile's 128 KB of codes stay in L2) -> row tiles of 6 rows.
 //
 // Two register tiles with the same arithmetic: VPDPBUSD (AVX512-VNNI: 6 rows x 64 outputs, 24 zmm
-// of s32) and a portable one (plain integer loops the compiler vectorizes). Integer sums are exact
-// and the float steps are the same correctly rounded operations in the same order, so every path
-// gives the same bits, whatever the thread count and whichever rows are computed together.
+// of s32 that stay in registers for a whole segment; the f32 partial sums wait in L1) and a
+// portable one (plain integer loops the compiler vectorizes). Integer sums are exact and the float
+// steps are the same correctly rounded operations in the same order, so every path gives the same
+// bits, whatever the thread count and whichever rows are computed together.
 // Included by isa_table.inc inside one ISA path's namespace; never allocates.
 #include <algorithm>
 #include <cmath>
