@@ -252,7 +252,7 @@ __mmask16 lane_mask(int64_t cols, int v) {
 // register: with the intrinsic GCC 12 copied every accumulator through a second register and the
 // stack on each step (half the throughput).
 inline __m512i dpbusd(__m512i acc, __m512i a, __m512i b) {
-  asm("vpdpbusd %2, %1, %0" : "+v"(acc) : "v"(a), "v"(b));
+  asm("vpdpbusd {%2, %1, %0|%0, %1, %2}" : "+v"(acc) : "v"(a), "v"(b));  // (AT&T | Intel syntax)
   return acc;
 }
 
