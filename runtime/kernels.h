@@ -92,7 +92,7 @@ void linear(Mode mode, const float* x, int64_t rows, int64_t in, const LinearWei
 // and below, for any thread count; scratch from the context, sized by the *_context_scratch_floats.
 
 // Rows the f32 and bf16 GEMMs repack x in (a multiple of every ISA's register tile height).
-inline constexpr int64_t kGemmRowTile = 12;
+inline constexpr int64_t kGemmRowTile = 6;
 inline int64_t round_up_rows(int64_t rows) { return (rows + kGemmRowTile - 1) / kGemmRowTile * kGemmRowTile; }
 // linear with a context: x repacked once (all threads), output columns split between threads;
 // quantized weights dequantized per column tile into each thread's panel block.

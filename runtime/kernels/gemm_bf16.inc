@@ -32,8 +32,8 @@ void portable(const ExecContext& c, const float* x, int64_t rows, int64_t in, co
 
 #if defined(LOOPVLA_AVX512_BF16)
 constexpr bool kUsesAvx512 = true;
-constexpr int kTileRows = 12;
-constexpr int kTilePanels = 1;
+constexpr int kTileRows = 6;
+constexpr int kTilePanels = 2;
 constexpr int64_t kBlockPairs = 256;
 static_assert(kGemmRowTile % kTileRows == 0, "linear_context_scratch_floats rounds rows to kGemmRowTile");
 
@@ -53,17 +53,17 @@ __mmask16 lane_mask(int64_t cols, int v) {
 }
 
 // One register tile over kcp k pairs: w is the first panel's pairs at this block (32 outputs x 2
-// bf16 = 2 zmm per pair), xp the row tile's pairs (kTileRows dwords per pair, zero-padded): R rows
-// (the tile's, 1..kTileRows) x P panels.
-template <int R, int P>
-void tile(const std::byte* xp, const uint16_t* w, int64_t panel_stride, int64_t kcp, float* y, int64_t ldy, int64_t cols, bool first,
-          bool last, const float* bias) {
+// bf16 = 2 zmm per pair), xp the row tile's pairs (kTileRows dwords per pair). The tile always runs
+// kTileRows rows (the packed x is zero-padded); padding rows are not stored.
+template <int P>
+void tile(const std::byte* xp, const uint16_t* w, int64_t panel_stride, int64_t kcp, float* y, int64_t ldy, int rows, int64_t cols,
+          bool first, bool last, const float* bias) {
   constexpr int V = 2 * P;
-  __m512 acc[R][V];
+  __m512 acc[kTileRows][V];
   __mmask16 mask[V];
   for (int v = 0; v < V; ++v) mask[v] = lane_mask(cols, v);
-  for (int r = 0; r < R; ++r) {
-    for (int v = 0; v < V; ++v) acc[r][v] = first ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(mask[v], y + r * ldy + v * 16);
+  for (int r = 0; r < kTileRows; ++r) {
+    for (int v = 0; v < V; ++v) acc[r][v] = (first || r >= rows) ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(mask[v], y + r * ldy + v * 16);
   }
   for (int64_t p = 0; p < kcp; ++p) {
     __m512bh b[V];
@@ -72,27 +72,17 @@ void tile(const std::byte* xp, const uint16_t* w, int64_t panel_stride, int64_t 
       b[2 * q] = reinterpret_cast<__m512bh>(_mm512_loadu_si512(wp));
       b[2 * q + 1] = reinterpret_cast<__m512bh>(_mm512_loadu_si512(wp + 32));
     }
-    for (int r = 0; r < R; ++r) {
+    for (int r = 0; r < kTileRows; ++r) {
       const __m512bh a = reinterpret_cast<__m512bh>(_mm512_set1_epi32(static_cast<int>(load_pair(xp, p * kTileRows + r))));
       for (int v = 0; v < V; ++v) acc[r][v] = _mm512_dpbf16_ps(acc[r][v], a, b[v]);
     }
   }
-  for (int r = 0; r < R; ++r) {
+  for (int r = 0; r < rows; ++r) {
     for (int v = 0; v < V; ++v) {
       __m512 out = acc[r][v];
       if (last && bias != nullptr) out = _mm512_add_ps(out, _mm512_maskz_loadu_ps(mask[v], bias + v * 16));
       _mm512_mask_storeu_ps(y + r * ldy + v * 16, mask[v], out);
     }
-  }
-}
-
-// tile<R, P> for the rows a row tile has (1..kTileRows).
-template <int P, int R = kTileRows>
-void tile_rows(int rows, const std::byte* xp, const uint16_t* w, int64_t panel_stride, int64_t kcp, float* y, int64_t ldy, int64_t cols,
-               bool first, bool last, const float* bias) {
-  if constexpr (R > 0) {
-    if (rows == R) return tile<R, P>(xp, w, panel_stride, kcp, y, ldy, cols, first, last, bias);
-    tile_rows<P, R - 1>(rows, xp, w, panel_stride, kcp, y, ldy, cols, first, last, bias);
   }
 }
 
@@ -140,9 +130,9 @@ void column_tile(const std::byte* xp, int64_t rows, int64_t in, const uint16_t* 
     float* yt = y + t * kTileRows * out + c.col;
     const std::byte* xt = xp + 4 * (pc * tiles * kTileRows + t * kcp * kTileRows);
     if (c.panels == kTilePanels) {
-      tile_rows<kTilePanels>(r, xt, w, panel_stride, kcp, yt, out, c.width, first, last, b);
+      tile<kTilePanels>(xt, w, panel_stride, kcp, yt, out, r, c.width, first, last, b);
     } else {
-      tile_rows<1>(r, xt, w, panel_stride, kcp, yt, out, c.width, first, last, b);
+      tile<1>(xt, w, panel_stride, kcp, yt, out, r, c.width, first, last, b);
     }
   });
 }

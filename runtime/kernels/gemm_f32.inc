@@ -44,12 +44,12 @@ inline Vec load_weights(const uint16_t* p) {
 
 // Register tile: R rows x P panels, as many accumulators as the ISA has registers for.
 #if defined(__AVX512F__)
-constexpr int kTileRows = 12, kTilePanels = 1;  // 24 of 32 zmm accumulate
+constexpr int kTileRows = 6, kTilePanels = 2;  // 24 of 32 zmm accumulate
 #else
 constexpr int kTileRows = 3, kTilePanels = 1;  // 12 of 16 ymm accumulate
 #endif
 static_assert(kGemmRowTile % kTileRows == 0, "linear_context_scratch_floats rounds rows to kGemmRowTile");
-constexpr int64_t kBlockK = 256;
+constexpr int64_t kBlockK = 512;
 
 int64_t row_tiles(int64_t rows) { return (rows + kTileRows - 1) / kTileRows; }
 
