@@ -60,10 +60,6 @@ bool bf16_precision(const Graph& g) {
 
 Interpreter::Interpreter(const Graph& graph, int threads)
     : graph_(graph), pool_(std::make_unique<ThreadPool>(threads > 0 ? threads : ThreadPool::default_threads())), pool_lock_(std::make_unique<std::mutex>()) {
-  // Constant folding at load: dequantized weights are computed once, not once per step.
-  for (ValueId id : graph.top()) {
-    if (graph.node(id).kind == OpKind::kDequantize) folded_[id] = dequantize_weight(graph, graph.node(id));
-  }
   // The BF16 weights of linears packed from their bits (bf16 compute: for the bf16 GEMM; f32: for
   // the f32 GEMM, widened as loaded); BF16 weights used by nothing else but embeddings are never
   // converted to f32 (a BF16 checkpoint is held at its own size).
@@ -100,7 +96,13 @@ Interpreter::Interpreter(const Graph& graph, int threads)
 const float* Interpreter::constant_floats(ValueId id) const {
   const Node& n = graph_.node(id);
   if (n.kind == OpKind::kWeight) return weights_.at(attr_string(n, "name")).data;  // (a bf16-only weight is never asked for)
-  if (n.kind == OpKind::kDequantize) return folded_.at(id).data();
+  if (n.kind == OpKind::kDequantize) {
+    // Dequantized once, when first read as floats (a reference run, or an op other than the int8
+    // GEMM): the fast path multiplies by the codes, so it never expands a quantized model.
+    auto it = folded_.find(id);
+    if (it == folded_.end()) it = folded_.emplace(id, dequantize_weight(graph_, n)).first;
+    return it->second.data();
+  }
   return nullptr;
 }
 
@@ -245,7 +247,8 @@ class Execution {
     if (const auto it = in_.packed_.find(id); it != in_.packed_.end()) return {floats(id), it->second.data()};
     if (const auto it = in_.quantized_.find(id); it != in_.quantized_.end()) {
       const Interpreter::QuantizedLinear& q = it->second;
-      return {floats(id), nullptr, {q.codes.data(), q.scales.data(), q.bits, q.group, nullptr}};  // the context's scratch, not panel_scratch
+      const float* plain = options_.mode == kernels::Mode::kReference ? floats(id) : nullptr;  // the reference multiplies by the floats
+      return {plain, nullptr, {q.codes.data(), q.scales.data(), q.bits, q.group, nullptr}};  // the context's scratch, not panel_scratch
     }
     const std::vector<int64_t> dims = concrete(g_.node(id).type);
     std::vector<float>& packed = packed_here_[id];
@@ -608,7 +611,7 @@ class Execution {
     if (n.attrs.count("recipe")) {
       halting.emplace(HaltingRecipe::parse(options_.recipe.empty() ? attr_string(n, "recipe") : options_.recipe, bound), bound, loop_selection(n));
     }
-    for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = value(n.operands[i]);
+    for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = copy_of(value(n.operands[i]));
     const Node& yield = g_.node(body.nodes.back());
     std::vector<std::vector<HostTensor>> per_iteration(yield.operands.size() - carried);
     for (int64_t it = 0; it < bound; ++it) {
@@ -616,21 +619,47 @@ class Execution {
       execute_block(body.nodes, ".iter" + std::to_string(it + 1));
       for (size_t e = carried; e < yield.operands.size(); ++e) per_iteration[e - carried].push_back(value(yield.operands[e]));
       std::vector<HostTensor> next;
-      for (size_t i = 0; i < carried; ++i) next.push_back(value(yield.operands[i]));
-      for (size_t i = 0; i < carried; ++i) values_[static_cast<size_t>(body.args[i])] = std::move(next[i]);
+      for (size_t i = 0; i < carried; ++i) next.push_back(take_yielded(body, yield, i));
+      for (size_t i = 0; i < carried; ++i) {
+        release(body.args[i]);
+        values_[static_cast<size_t>(body.args[i])] = std::move(next[i]);
+      }
       if (halting) {
         halting->push(value(yield.operands[static_cast<size_t>(attr_int(n, "halting_index"))]).f32.at(0));
         if (halting->should_stop()) break;
       }
     }
     std::vector<HostTensor>& results = loop_results_[id];
-    for (size_t i = 0; i < carried; ++i) results.push_back(value(body.args[i]));
+    for (size_t i = 0; i < carried; ++i) results.push_back(std::move(values_[static_cast<size_t>(body.args[i])]));  // (not read after the loop)
     for (auto& stack : per_iteration) results.push_back(stack_tensors(stack));
-    values_[static_cast<size_t>(id)] = results.front();
+    values_[static_cast<size_t>(id)] = copy_of(results.front());
     if (halting) {
       halting->finish();
       record_halting(id, *halting);
     }
+  }
+
+  // A copy of t whose storage is one of the kept buffers (no fresh pages to fault in).
+  HostTensor copy_of(const HostTensor& t) {
+    HostTensor c;
+    c.dtype = t.dtype;
+    c.shape = t.shape;
+    c.i64 = t.i64;
+    if (!t.f32.empty()) {
+      c.f32 = buffer(static_cast<int64_t>(t.f32.size()));
+      std::memcpy(c.f32.data(), t.f32.data(), t.f32.size() * sizeof(float));
+    }
+    return c;
+  }
+
+  // The loop body's yielded value for carried slot i: moved out when nothing else reads it (it is
+  // recomputed next iteration), copied when it is a block argument or yielded in another slot too.
+  HostTensor take_yielded(const Region& body, const Node& yield, size_t i) {
+    const ValueId v = yield.operands[i];
+    const bool argument = std::find(body.args.begin(), body.args.end(), v) != body.args.end();
+    const bool shared = std::count(yield.operands.begin(), yield.operands.end(), v) > 1;
+    if (argument || shared) return copy_of(value(v));
+    return std::move(values_[static_cast<size_t>(v)]);
   }
 
   void record_halting(ValueId loop, const HaltingState& h) {

@@ -59,7 +59,8 @@ class Interpreter {
   std::unique_ptr<ThreadPool> pool_;
   std::unique_ptr<std::mutex> pool_lock_;  // runs share the pool one at a time
   std::map<std::string, Weight> weights_;
-  std::map<ValueId, std::vector<float>> folded_;  // constants computed at load (dequantized weights)
+  // Dequantized weights, computed when first read as floats (runs hold pool_lock_, one at a time).
+  mutable std::map<ValueId, std::vector<float>> folded_;
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
   std::map<ValueId, PackedBuffer> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
   std::map<ValueId, PackedBuffer> packed_bf16_values_;  // precision f32: BF16 linear weights, pack_linear_bf16_values layout
