@@ -2,13 +2,17 @@
 
 namespace loopvla {
 
-std::vector<float> FloatBuffers::take(size_t count) {
+std::vector<float> FloatBuffers::take(size_t count, Contents contents) {
   if (count < kMinKeptFloats) return std::vector<float>(count, 0.0f);
   std::vector<float> buffer;
   if (const auto it = kept_.lower_bound(count); it != kept_.end()) {
     buffer = std::move(it->second);
     kept_.erase(it);
-    buffer.assign(count, 0.0f);  // within its capacity: no reallocation
+    if (contents == Contents::kZeros) {
+      buffer.assign(count, 0.0f);  // within its capacity: no reallocation
+    } else {
+      buffer.resize(count);  // zeros only past its last size
+    }
   } else {
     buffer.assign(count, 0.0f);
   }

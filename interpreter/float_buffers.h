@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <map>
 #include <unordered_set>
 #include <vector>
@@ -14,8 +15,11 @@ namespace loopvla {
 
 class FloatBuffers {
  public:
-  // `count` zeros: in a kept buffer with room when there is one (the smallest), else a new one.
-  std::vector<float> take(size_t count);
+  // `count` floats in a kept buffer with room when there is one (the smallest), else a new one:
+  // zeros, or (kStale, for a caller that writes every element) whatever the buffer last held,
+  // which spares a pass of stores over memory the kernel is about to write anyway.
+  enum class Contents : uint8_t { kZeros, kStale };
+  std::vector<float> take(size_t count, Contents contents = Contents::kZeros);
   // Takes a buffer back when it is one `take` lent (the same storage: moved, never copied or
   // regrown); anything else is freed. Small buffers are never kept: malloc serves them well.
   void give(std::vector<float>&& buffer);

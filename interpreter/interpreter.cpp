@@ -265,19 +265,26 @@ class Execution {
   }
   int threads() const { return in_.pool_->size(); }
 
-  HostTensor& fresh(ValueId id) {
+  // The storage of value `id`, zeros; written(id): for a kernel that writes every element (the
+  // buffer left as it last was).
+  HostTensor& fresh(ValueId id, FloatBuffers::Contents contents = FloatBuffers::Contents::kZeros) {
     HostTensor& t = values_[static_cast<size_t>(id)];
     t.dtype = DType::kF32;
     t.shape = concrete(g_.node(id).type);
     const size_t count = static_cast<size_t>(t.element_count());
-    if (t.f32.capacity() >= count) {
-      t.f32.assign(count, 0.0f);  // a loop body's value of the last iteration: its storage again
+    if (t.f32.capacity() >= count) {  // a loop body's value of the last iteration: its storage again
+      if (contents == FloatBuffers::Contents::kZeros) {
+        t.f32.assign(count, 0.0f);
+      } else {
+        t.f32.resize(count);
+      }
     } else {
       in_.buffers_.give(std::move(t.f32));
-      t.f32 = in_.buffers_.take(count);
+      t.f32 = in_.buffers_.take(count, contents);
     }
     return t;
   }
+  HostTensor& written(ValueId id) { return fresh(id, FloatBuffers::Contents::kStale); }
 
   // A buffer of `count` zeros from the interpreter's kept ones (give it back with release).
   std::vector<float> buffer(int64_t count) { return in_.buffers_.take(static_cast<size_t>(count)); }
@@ -335,13 +342,13 @@ class Execution {
         return;
       case OpKind::kEmbed: return run_embed(id);
       case OpKind::kRmsNorm: {
-        HostTensor& y = fresh(id);
+        HostTensor& y = written(id);
         const int64_t dim = y.shape.back();
         kernels::rms_norm(floats(n.operands[0]), y.element_count() / dim, dim, floats(n.operands[1]), attr_float(n, "eps"), y.f32.data());
         return;
       }
       case OpKind::kLinear: {
-        HostTensor& y = fresh(id);
+        HostTensor& y = written(id);
         const int64_t in = g_.node(n.operands[1]).type.dims[1];
         const int64_t out = y.shape.back(), rows = y.element_count() / out;
         const kernels::LinearWeights w = linear_weights(n.operands[1]);
@@ -351,10 +358,10 @@ class Execution {
       }
       case OpKind::kAdd: return run_add(id);
       case OpKind::kAddRmsNorm: {
-        HostTensor& sum = fresh(id);
+        HostTensor& sum = written(id);
         HostTensor norm;
         norm.shape = sum.shape;
-        norm.f32 = buffer(sum.element_count());
+        norm.f32 = in_.buffers_.take(static_cast<size_t>(sum.element_count()), FloatBuffers::Contents::kStale);
         const int64_t dim = sum.shape.back();
         kernels::add_rms_norm(floats(n.operands[0]), floats(n.operands[1]), sum.element_count() / dim, dim, floats(n.operands[2]), attr_float(n, "eps"),
                               sum.f32.data(), norm.f32.data());
@@ -451,13 +458,13 @@ class Execution {
 
   void elementwise1(ValueId id, void (*kernel)(const float*, float*, int64_t)) {
     const Node& n = g_.node(id);
-    HostTensor& y = fresh(id);
+    HostTensor& y = written(id);
     kernel(floats(n.operands[0]), y.f32.data(), y.element_count());
   }
 
   void elementwise2(ValueId id, void (*kernel)(const float*, const float*, float*, int64_t)) {
     const Node& n = g_.node(id);
-    HostTensor& y = fresh(id);
+    HostTensor& y = written(id);
     kernel(floats(n.operands[0]), floats(n.operands[1]), y.f32.data(), y.element_count());
   }
 
@@ -479,7 +486,7 @@ class Execution {
 
   void run_rope(ValueId id) {
     const Node& n = g_.node(id);
-    HostTensor& y = fresh(id);
+    HostTensor& y = written(id);
     const int64_t heads = y.shape[1], head_dim = y.shape[2];
     const kernels::RopeParams p = rope_params_of(n, head_dim);
     std::vector<float> scratch = buffer(kernels::rope_scratch_floats(seq_, head_dim));
@@ -493,7 +500,7 @@ class Execution {
     const Node& n = g_.node(id);
     const std::vector<int64_t> q = concrete(g_.node(n.operands[0]).type);
     const std::vector<int64_t> k = concrete(g_.node(n.operands[1]).type);
-    HostTensor& y = fresh(id);
+    HostTensor& y = written(id);
     const std::string& kind = attr_string(n, "mask");
     kernels::AttentionMask mask;
     mask.kind = kind == "causal" ? kernels::MaskKind::kCausal : kind == "structured" ? kernels::MaskKind::kStructured : kernels::MaskKind::kNone;
@@ -519,7 +526,7 @@ class Execution {
   // a + b, where b is either the same shape or a trailing-dims tensor repeated over a's rows.
   void run_add(ValueId id) {
     const Node& n = g_.node(id);
-    HostTensor& y = fresh(id);
+    HostTensor& y = written(id);
     const Type& b = g_.node(n.operands[1]).type;
     int64_t b_count = 1;
     for (int64_t d : concrete(b)) b_count *= d;
@@ -575,7 +582,7 @@ class Execution {
   // The fused projection, then silu(gate) * up: the same kernels the unfused ops run.
   void run_gate_up_swiglu(ValueId id) {
     const Node& n = g_.node(id);
-    HostTensor& y = fresh(id);
+    HostTensor& y = written(id);
     const int64_t f = y.shape.back(), in = g_.node(n.operands[1]).type.dims[1], rows = y.element_count() / f;
     const kernels::LinearWeights w = linear_weights(n.operands[1]);
     kernels::gate_up_swiglu(options_.mode, floats(n.operands[0]), rows, in, w, f, n.operands.size() == 3 ? floats(n.operands[2]) : nullptr, y.f32.data(),
