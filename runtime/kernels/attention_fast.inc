@@ -73,11 +73,35 @@ void score_tile_rows(const QueryBlock& b, const float* kt, int64_t head_dim, int
   }
 }
 
-// Keys query t may see form a prefix [0, n) under a causal mask (and all of them unmasked); the
-// structured mask lets sufficiency tokens see later ones, so it has no prefix: kv_len. Masked keys
-// only ever contribute exact zeros, so skipping them changes no bit.
-int64_t visible_prefix(const AttentionMask& mask, int64_t t, int64_t kv_len) {
-  return mask.kind == MaskKind::kCausal ? std::min(kv_len, t + 1) : kv_len;
+// The last action and sufficiency positions of a structured mask's token types (-1: none).
+struct MaskBounds {
+  int64_t last_action = -1, last_sufficiency = -1;
+};
+
+MaskBounds mask_bounds(const AttentionMask& mask, int64_t kv_len) {
+  MaskBounds b;
+  if (mask.kind != MaskKind::kStructured) return b;
+  for (int64_t j = 0; j < kv_len; ++j) {
+    if (mask.token_types[j] == kActionToken) b.last_action = j;
+    if (mask.token_types[j] == kSufficiencyToken) b.last_sufficiency = j;
+  }
+  return b;
+}
+
+// The keys query t may see lie in a prefix [0, n) (mask_allows): under a causal mask its own
+// prefix; under the structured one also the later sufficiency tokens for a sufficiency query and,
+// with bidirectional actions, the later action tokens for an action query; all keys unmasked.
+// Masked keys inside the prefix, and every key past it, only ever contribute exact zeros (and -inf
+// to the max), so computing only the prefix changes no bit.
+int64_t visible_prefix(const AttentionMask& mask, const MaskBounds& bounds, int64_t t, int64_t kv_len) {
+  if (mask.kind == MaskKind::kNone) return kv_len;
+  int64_t end = t + 1;
+  if (mask.kind == MaskKind::kStructured) {
+    const int64_t type = mask.token_types[t];
+    if (type == kSufficiencyToken) end = std::max(end, bounds.last_sufficiency + 1);
+    if (type == kActionToken && mask.action_bidirectional) end = std::max(end, bounds.last_action + 1);
+  }
+  return std::min(end, kv_len);
 }
 
 // scores[j] *= scale where query t may see key j, else -inf (the mask's cases as plain loops, so
@@ -182,6 +206,7 @@ void attention_heads(const float* q, const float* k, const float* v, int64_t q_l
                      int64_t h_end) {
   const int64_t group = q_heads / kv_heads, padded = attention_padded_keys(kv_len);
   float* const kt = scratch + kAttentionQueryBlock * padded;
+  const MaskBounds bounds = mask_bounds(mask, kv_len);
   int64_t transposed = -1;  // the kv head whose keys kt holds
   for (int64_t h = h_begin; h < h_end; ++h) {
     const int64_t kvh = h / group;
@@ -197,7 +222,7 @@ void attention_heads(const float* q, const float* k, const float* v, int64_t q_l
       int64_t block_keys = 0;
       for (int r = 0; r < b.rows; ++r) {
         b.q[r] = q + ((t0 + r) * q_heads + h) * head_dim;
-        b.keys[r] = visible_prefix(mask, t0 + r, kv_len);
+        b.keys[r] = visible_prefix(mask, bounds, t0 + r, kv_len);
         block_keys = std::max(block_keys, b.keys[r]);
         rows_out[r] = out + ((t0 + r) * q_heads + h) * v_dim;
       }
