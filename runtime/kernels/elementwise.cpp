@@ -7,11 +7,29 @@
 
 namespace loopvla::kernels {
 
+namespace {
+
+// sum of x[i]^2 in double: eight interleaved partial sums (i mod 8), then combined pairwise in a
+// fixed order. The squares are exact in double (24-bit by 24-bit mantissas) and the order is the
+// code's, so every ISA and compiler gives the same bits; the eight chains vectorize, where one
+// sequential chain waited on each add's latency (a third of a 2B layer's non-GEMM time).
+double sum_of_squares(const float* x, int64_t n) {
+  constexpr int kLanes = 8;
+  double lanes[kLanes] = {};
+  int64_t i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int l = 0; l < kLanes; ++l) lanes[l] += static_cast<double>(x[i + l]) * x[i + l];
+  }
+  for (int l = 0; i < n; ++i, ++l) lanes[l] += static_cast<double>(x[i]) * x[i];
+  return ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]));
+}
+
+}  // namespace
+
 void rms_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, double eps, float* y) {
   for (int64_t r = 0; r < rows; ++r) {
     const float* xr = x + r * dim;
-    double sum = 0;
-    for (int64_t i = 0; i < dim; ++i) sum += static_cast<double>(xr[i]) * xr[i];
+    const double sum = sum_of_squares(xr, dim);
     const float inv = static_cast<float>(1.0 / std::sqrt(sum / static_cast<double>(dim) + eps));
     float* yr = y + r * dim;
     for (int64_t i = 0; i < dim; ++i) yr[i] = gamma[i] * (xr[i] * inv);
