@@ -3,7 +3,7 @@ find_package(benchmark REQUIRED)
 add_executable(bench_interpreter bench_interpreter.cpp)
 target_link_libraries(bench_interpreter PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter benchmark::benchmark)
 add_executable(bench_tower bench_tower.cpp)
-target_link_libraries(bench_tower PRIVATE loopvla_importer loopvla_interpreter)
+target_link_libraries(bench_tower PRIVATE loopvla_importer loopvla_interpreter loopvla_passes)
 
 add_executable(bench_optimize bench_optimize.cpp)
 target_link_libraries(bench_optimize PRIVATE loopvla_pipeline loopvla_importer loopvla_interpreter benchmark::benchmark)

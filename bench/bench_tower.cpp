@@ -1,8 +1,10 @@
 // In-process timing of the Qwen3-VL vision tower (the interpreter), without the load: a model
 // directory run on an inputs file with images (pixel_values, image_grid_thw, input_ids) and on a
 // text-only inputs file of the same length; each timed after one warm-up, medians. The tower's
-// time is the difference (the decoder does the same work in both). Prints one JSON line.
-//   bench_tower MODEL_DIR IMAGES.safetensors TEXT.safetensors [RUNS] [THREADS]
+// time is the difference (the decoder does the same work in both). Prints one JSON line. bf16:
+// the graph computes in bf16 as `optimize --precision bf16` makes it (the cast_bf16 pass: every
+// BF16 linear weight, the tower's included, runs the bf16 GEMM).
+//   bench_tower MODEL_DIR IMAGES.safetensors TEXT.safetensors [RUNS] [THREADS] [f32|bf16]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -13,6 +15,7 @@
 #include "importer/model_loader.h"
 #include "interpreter/interpreter.h"
 #include "interpreter/model_inputs.h"
+#include "passes/pass_manager.h"
 #include "runtime/io/tensor_io.h"
 #include "runtime/positions.h"
 
@@ -20,7 +23,8 @@ namespace {
 
 using namespace loopvla;
 
-double median_seconds(const Graph& graph, std::map<std::string, HostTensor> inputs, int runs, int threads) {
+double median_seconds(Graph graph, std::map<std::string, HostTensor> inputs, int runs, int threads, bool bf16) {
+  if (bf16) PassManager({"cast_bf16"}).run(graph, PassOptions{});
   complete_inputs(graph, inputs);
   const Interpreter interpreter(graph, threads);
   RunOptions options;
@@ -39,15 +43,16 @@ double median_seconds(const Graph& graph, std::map<std::string, HostTensor> inpu
 
 int main(int argc, char** argv) {
   if (argc < 4) {
-    std::fprintf(stderr, "usage: bench_tower MODEL_DIR IMAGES.safetensors TEXT.safetensors [RUNS] [THREADS]\n");
+    std::fprintf(stderr, "usage: bench_tower MODEL_DIR IMAGES.safetensors TEXT.safetensors [RUNS] [THREADS] [f32|bf16]\n");
     return 2;
   }
   const int runs = argc > 4 ? std::atoi(argv[4]) : 3, threads = argc > 5 ? std::atoi(argv[5]) : 0;
+  const bool bf16 = argc > 6 && std::string(argv[6]) == "bf16";
   const auto images = read_tensor_file(argv[2]);
   LoadOptions with_tower;
   with_tower.image_grids = image_grids_of(images);
-  const double with_images = median_seconds(load_graph(argv[1], with_tower), images, runs, threads);
-  const double text_only = median_seconds(load_graph(argv[1]), read_tensor_file(argv[3]), runs, threads);
+  const double with_images = median_seconds(load_graph(argv[1], with_tower), images, runs, threads, bf16);
+  const double text_only = median_seconds(load_graph(argv[1]), read_tensor_file(argv[3]), runs, threads, bf16);
   std::printf("{\"with_images_s\": %.4f, \"text_only_s\": %.4f, \"tower_s\": %.4f}\n", with_images, text_only, with_images - text_only);
   return 0;
 }

@@ -4,7 +4,8 @@
 # seeded heads; optimize --precision bf16) at fixed:1 (7 layer applications), fixed:2 (10) and
 # fixed:8 (28), and the 28 plain layers of the source (identity conversion: 28 loop layers x 1
 # iteration, no heads; the same bf16 optimization), plus open time and peak RSS. Text-only prompt
-# (the decoder's cost; the tower is bench/tower_peers.sh).
+# (the decoder's cost; the tower is bench/tower_peers.sh). Also the same loop with int8 linears
+# (optimize --quantize int8: the int8 x int8 GEMM), the fastest form on a CPU without AMX.
 #   bench/step_2b.sh [BUILD_DIR]      RUNS (steps timed per recipe, default 3), THREADS (default 2)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -17,18 +18,24 @@ source "$root/bench/lib.sh"
 mkdir -p "$work" && cd "$work"
 ensure_2b_checkpoint "$loopvla" hf
 
-if [ ! -x loop-rt/build/policy ]; then
+# Models once; runtimes again whenever the CLI (which embeds the runtime's sources) is newer.
+if [ ! -f loop-bf16.safetensors ] || [ ! -f loop-int8.safetensors ]; then
   "$loopvla" convert hf -o loop.safetensors --anchor-layers 4 --loop-layers 3 --iterations 8 --seed 1 > /dev/null
   "$loopvla" optimize loop.safetensors --precision bf16 -o loop-bf16.safetensors > /dev/null
+  "$loopvla" optimize loop.safetensors --quantize int8 -o loop-int8.safetensors > /dev/null
   rm -f loop.safetensors
-  "$loopvla" build loop-bf16.safetensors -o loop-rt --max-seq-len 256 > /dev/null
 fi
-if [ ! -x plain-rt/build/policy ]; then
+if [ ! -f plain-bf16.safetensors ]; then
   "$loopvla" convert hf -o plain.safetensors --anchor-layers 0 --loop-layers 28 --iterations 1 --no-heads > /dev/null
   "$loopvla" optimize plain.safetensors --precision bf16 -o plain-bf16.safetensors > /dev/null
   rm -f plain.safetensors
-  "$loopvla" build plain-bf16.safetensors -o plain-rt --max-seq-len 256 > /dev/null
 fi
+for rt in loop-bf16 loop-int8 plain-bf16; do
+  if [ ! -x "$rt-rt/build/policy" ] || [ "$loopvla" -nt "$rt-rt/build/policy" ]; then
+    rm -rf "$rt-rt"
+    "$loopvla" build "$rt.safetensors" -o "$rt-rt" --max-seq-len 256 > /dev/null
+  fi
+done
 # 256-token prompts valid for each model (the loop model's holds its placeholders).
 "$loopvla" verify loop-bf16.safetensors loop-bf16.safetensors --random-inputs --seed 1 --seq-len 245 --save-inputs loop-in.safetensors > /dev/null
 "$loopvla" verify plain-bf16.safetensors plain-bf16.safetensors --random-inputs --seed 1 --seq-len 256 --save-inputs plain-in.safetensors > /dev/null
@@ -46,10 +53,16 @@ step() {  # RUNTIME INPUTS [--recipe R]
 printf '%-34s %10s %10s %8s %14s\n' runner "open ms" "step ms" "Hz" "RssAnon MB"
 declare -A step_ms
 for recipe in fixed:1 fixed:2 fixed:8; do
-  read -r open ms rss < <(step loop-rt loop-in.safetensors --recipe "$recipe")
+  read -r open ms rss < <(step loop-bf16-rt loop-in.safetensors --recipe "$recipe")
   step_ms[$recipe]=$ms
   printf '%-34s %10s %10s %8.2f %14d\n' "3x8 loop bf16 $recipe" "$open" "$ms" "$(echo "1000 / $ms" | bc -l)" $((rss / 1024))
 done
-read -r open ms rss < <(step plain-rt plain-in.safetensors)
+read -r open ms rss < <(step plain-bf16-rt plain-in.safetensors)
+plain_ms=$ms
 printf '%-34s %10s %10s %8.2f %14d\n' "28 plain layers bf16" "$open" "$ms" "$(echo "1000 / $ms" | bc -l)" $((rss / 1024))
-echo "fixed:8 / 28 plain layers: $(echo "${step_ms[fixed:8]} / $ms" | bc -l | cut -c1-5)x the time (target: within 1.05x); fixed:2 at $(echo "1000 / ${step_ms[fixed:2]}" | bc -l | cut -c1-5) Hz (target: 5 Hz); $threads threads"
+for recipe in fixed:1 fixed:2 fixed:8; do
+  read -r open ms rss < <(step loop-int8-rt loop-in.safetensors --recipe "$recipe")
+  [ "$recipe" = fixed:2 ] && int8_fixed2=$ms
+  printf '%-34s %10s %10s %8.2f %14d\n' "3x8 loop int8 $recipe" "$open" "$ms" "$(echo "1000 / $ms" | bc -l)" $((rss / 1024))
+done
+echo "fixed:8 / 28 plain layers: $(echo "${step_ms[fixed:8]} / $plain_ms" | bc -l | cut -c1-5)x the time (target: within 1.05x); fixed:2 at $(echo "1000 / ${step_ms[fixed:2]}" | bc -l | cut -c1-5) Hz bf16, $(echo "1000 / $int8_fixed2" | bc -l | cut -c1-5) Hz int8 (target: 5 Hz); $threads threads"

@@ -60,6 +60,10 @@ def main():
     ours = safetensors_np.read(out)[0]
     results = {"loopvla-f32 (interpreter, f32 math over bf16 weights)": timing["tower_s"]}
     print(f"  loopvla: with images {timing['with_images_s']:.2f} s, text-only {timing['text_only_s']:.2f} s (the decoder, {len(ids)} tokens)")
+    done = subprocess.run([a.bench_tower, a.model, with_images, text_only, str(a.runs), str(a.threads), "bf16"], check=True, capture_output=True, text=True)
+    timing = json.loads(done.stdout.strip().splitlines()[-1])
+    results["loopvla-bf16 (interpreter, --precision bf16: the bf16 GEMM)"] = timing["tower_s"]
+    print(f"  loopvla bf16: with images {timing['with_images_s']:.2f} s, text-only {timing['text_only_s']:.2f} s")
 
     for name, dtype in (("torch-f32", torch.float32), ("torch-bf16", torch.bfloat16)):
         weights = {k: v.to(dtype) for k, v in w.items() if k.startswith("model.visual.")}
