@@ -172,18 +172,48 @@ void weighted_values(const QueryBlock& b, const float* v, int64_t v_stride, int6
   for (; r0 < b.rows; ++r0) value_columns<1>(b, r0, v, v_stride, 0, v_dim / kLanes, inv_total, out);
 }
 
-// One score row's softmax in place over its first `keys` entries (masked ones -inf -> 0), the
-// max-shifted exponentials and their total, summed in order; returns 1 / total.
+// Reductions over a score row in kReductionLanes interleaved partials (element j in lane j mod
+// 16), combined pairwise in a fixed order: the lanes vectorize on every path, and since the lane
+// count is the code's and not the ISA's, every path sums in the same order (the same bits).
+constexpr int kReductionLanes = 16;
+
+float combine(float (&lanes)[kReductionLanes], float (*op)(float, float)) {
+  for (int width = kReductionLanes / 2; width > 0; width /= 2) {
+    for (int l = 0; l < width; ++l) lanes[l] = op(lanes[l], lanes[l + width]);
+  }
+  return lanes[0];
+}
+
+float max_of(const float* x, int64_t n) {
+  float lanes[kReductionLanes];
+  std::fill(lanes, lanes + kReductionLanes, -std::numeric_limits<float>::infinity());
+  int64_t j = 0;
+  for (; j + kReductionLanes <= n; j += kReductionLanes) {
+    for (int l = 0; l < kReductionLanes; ++l) lanes[l] = x[j + l] > lanes[l] ? x[j + l] : lanes[l];
+  }
+  for (int l = 0; j < n; ++j, ++l) lanes[l] = x[j] > lanes[l] ? x[j] : lanes[l];
+  return combine(lanes, [](float a, float b) { return b > a ? b : a; });
+}
+
+float sum_of(const float* x, int64_t n) {
+  float lanes[kReductionLanes] = {};
+  int64_t j = 0;
+  for (; j + kReductionLanes <= n; j += kReductionLanes) {
+    for (int l = 0; l < kReductionLanes; ++l) lanes[l] += x[j + l];
+  }
+  for (int l = 0; j < n; ++j, ++l) lanes[l] += x[j];
+  return combine(lanes, [](float a, float b) { return a + b; });
+}
+
+// One score row's softmax in place over its first `keys` entries (masked ones -inf -> 0): the
+// max-shifted exponentials (one vectorized loop) and their total; returns 1 / total.
 float softmax_row(const AttentionMask& mask, int64_t t, int64_t keys, float scale, float* scores) {
   apply_mask(mask, t, keys, scale, scores);
-  float max_score = -std::numeric_limits<float>::infinity();
-  for (int64_t j = 0; j < keys; ++j) max_score = std::max(max_score, scores[j]);
-  float total = 0;
+  const float max_score = max_of(scores, keys);
   for (int64_t j = 0; j < keys; ++j) {
     scores[j] = scores[j] == -std::numeric_limits<float>::infinity() ? 0.0f : exp_approx(scores[j] - max_score);
-    total += scores[j];
   }
-  return 1.0f / total;
+  return 1.0f / sum_of(scores, keys);
 }
 
 // kv head kvh's keys transposed into kt[d, j] ([head_dim][padded keys], the padding zero).
