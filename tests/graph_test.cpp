@@ -1,6 +1,8 @@
 // The IR: text round trips, the verifier's rules, loops in the interpreter, DCE.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "interpreter/model_inputs.h"
 #include "graph/builder.h"
 #include "graph/text_format.h"
@@ -12,6 +14,7 @@
 #include "passes/memory_plan.h"
 #include "passes/passes.h"
 #include "runtime/error.h"
+#include "interpreter/float_buffers.h"
 #include "interpreter/interpreter.h"
 #include "tests/test_util.h"
 
@@ -187,6 +190,36 @@ TEST(Passes, DeadCodeEliminationDropsUnusedNodesAndWeights) {
   EXPECT_EQ(g.find_weight("lm_head.weight"), nullptr);
   for (ValueId id : g.top()) EXPECT_NE(g.node(id).name, "lm_head");
   EXPECT_THROW(find_pass("nope"), InputError);
+}
+
+// The interpreter's kept buffers: a buffer taken and given back is lent again (the same storage)
+// for a request it fits, zeroed or as it was; buffers it did not lend, and small ones, are freed.
+TEST(FloatBuffers, LendsBackWhatItKeptAndFreesWhatItDidNotLend) {
+  FloatBuffers buffers;
+  std::vector<float> big = buffers.take(100000);
+  ASSERT_EQ(big.size(), 100000u);
+  EXPECT_TRUE(std::all_of(big.begin(), big.end(), [](float v) { return v == 0.0f; }));
+  big[5] = 3.0f;
+  const float* storage = big.data();
+  buffers.give(std::move(big));
+  std::vector<float> stale = buffers.take(90000, FloatBuffers::Contents::kStale);
+  EXPECT_EQ(stale.data(), storage);
+  EXPECT_EQ(stale.size(), 90000u);
+  EXPECT_EQ(stale[5], 3.0f) << "kStale leaves the contents";
+  buffers.give(std::move(stale));
+  std::vector<float> zeros = buffers.take(100000);
+  EXPECT_EQ(zeros.data(), storage);
+  EXPECT_EQ(zeros[5], 0.0f);
+  std::vector<float> larger = buffers.take(200000);
+  EXPECT_NE(larger.data(), storage) << "a kept buffer too small is not lent";
+  std::vector<float> foreign(100000, 1.0f);
+  const float* foreign_storage = foreign.data();
+  buffers.give(std::move(foreign));
+  buffers.give(std::move(zeros));
+  buffers.give(std::move(larger));
+  std::vector<float> next = buffers.take(100000);
+  EXPECT_NE(next.data(), foreign_storage) << "a buffer it did not lend is freed, not kept";
+  EXPECT_EQ(next.data(), storage) << "the smallest kept buffer that fits";
 }
 
 TEST(Interpreter, BadInputsAreNamed) {

@@ -84,6 +84,38 @@ TEST(Precision, InterpreterOutputsDoNotDependOnTheThreadCount) {
   }
 }
 
+// An interpreter keeps its value buffers from one run to the next (interpreter/float_buffers.h) and
+// hands kernels that write every element their buffer as it was: a run after others, with other
+// inputs, a reference run (int8: dequantized on first use) and the marks in between, must give the
+// bits a fresh interpreter gives.
+void expect_same_outputs(const std::map<std::string, HostTensor>& a, const std::map<std::string, HostTensor>& b, const std::string& what) {
+  ASSERT_EQ(a.size(), b.size()) << what;
+  for (const auto& [name, t] : a) {
+    const HostTensor& u = b.at(name);
+    ASSERT_EQ(t.shape, u.shape) << what << " " << name;
+    EXPECT_TRUE(t.f32.empty() || std::memcmp(t.f32.data(), u.f32.data(), t.f32.size() * sizeof(float)) == 0) << what << " " << name;
+    EXPECT_EQ(t.i64, u.i64) << what << " " << name;
+  }
+}
+
+TEST(Precision, RepeatedRunsOfOneInterpreterGiveWhatAFreshOneGives) {
+  for (const std::string& path : {models().f32, models().int8, models().bf16_from_bf16}) {
+    const Graph g = load_graph(path);
+    RunOptions fast, reference, marks;
+    fast.recipe = reference.recipe = marks.recipe = "optimal";
+    reference.mode = kernels::Mode::kReference;
+    marks.mark_all = true;
+    const Interpreter reused(g, 2);
+    const auto first = reused.run(inputs_for(g, 7), fast);
+    reused.run(inputs_for(g, 8), marks);
+    const auto other = reused.run(inputs_for(g, 9), fast);
+    const auto by_reference = reused.run(inputs_for(g, 7), reference);
+    expect_same_outputs(first, reused.run(inputs_for(g, 7), fast), path + " again");
+    expect_same_outputs(other, Interpreter(g, 2).run(inputs_for(g, 9), fast), path + " other inputs");
+    expect_same_outputs(by_reference, Interpreter(g, 2).run(inputs_for(g, 7), reference), path + " reference");
+  }
+}
+
 TEST(Precision, CastBf16RetypesDecoderLinearsOnlyAndIsRecorded) {
   const Graph f32 = load_graph(models().f32), bf16 = load_graph(models().bf16_from_f32);
   EXPECT_EQ(f32.attrs().count("precision"), 0u);
