@@ -29,6 +29,11 @@ if(LOOPVLA_WERROR)
 endif()
 if(LOOPVLA_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  # GCC 12's instrumentation makes -Wmaybe-uninitialized fire inside libstdc++ (std::regex's
+  # std::function state in importer/starvla_run.cpp): false positives the plain build does not see.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    add_compile_options(-Wno-maybe-uninitialized)
+  endif()
   add_link_options(-fsanitize=address,undefined)
 endif()
 if(LOOPVLA_FUZZ)
