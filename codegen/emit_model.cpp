@@ -74,11 +74,11 @@ class ModelEmitter {
     for (const auto& [id, use] : uses_) {
       const Node& n = g_.node(id);
       const std::string base = unique(n.kind == OpKind::kWeight ? attr_string(n, "name") : n.name);
-      if (use.plain) {
-        plain_[id] = base;
+      if (use.plain || use.bf16_rows) {
+        (use.plain ? plain_ : bf16_rows_)[id] = base;  // never both (constant_uses)
         expr_[id] = "w." + base;
       }
-      if (use.linear) linear_[id] = use.plain ? unique(base + "_packed") : base;
+      if (use.linear) linear_[id] = use.plain || use.bf16_rows ? unique(base + "_packed") : base;
     }
   }
 
@@ -383,7 +383,8 @@ class ModelEmitter {
            "[bad]), static_cast<long long>(bad));");
     c.line("}");
     const std::string y = declare(id, c);
-    c.line("k::embed(" + x(op[0]) + ", " + last(id) + ", " + x(op[1]) + ", " + count(op[1]) + ", " + y + ");");
+    const std::string kernel = bf16_rows_.count(op[0]) ? "k::embed_bf16(" : "k::embed(";  // a BF16 table stays bf16 rows
+    c.line(kernel + x(op[0]) + ", " + last(id) + ", " + x(op[1]) + ", " + count(op[1]) + ", " + y + ");");
   }
 
   void emit_token_positions(ValueId id, Code& c) {
@@ -647,7 +648,7 @@ class ModelEmitter {
   DimensionNames dims_;
   Users users_;  // who reads each value (an add_rms_norm's fused_norm, for one)
   std::map<ValueId, int64_t> offset_;
-  std::map<ValueId, std::string> expr_, plain_, linear_, input_field_;
+  std::map<ValueId, std::string> expr_, plain_, bf16_rows_, linear_, input_field_;
   std::map<ValueId, bool> scalar_;
   std::set<ValueId> sliced_;
   std::vector<ValueId> inputs_;
@@ -818,9 +819,10 @@ std::string ModelEmitter::weights_struct() const {
     const Node& n = g_.node(id);
     const bool quantized = n.kind == OpKind::kDequantize;
     const std::string source = quantized ? n.name : "@" + attr_string(n, "name");
-    Type as_f32 = n.type;  // the file holds every float constant as f32
+    Type as_f32 = n.type;  // the file holds float constants as f32, but for BF16 embedding tables and bf16 panels
     as_f32.dtype = DType::kF32;
     if (use.plain) out << "  const float* " << plain_.at(id) << " = nullptr;  // " << type_to_string(as_f32) << " " << source << (quantized ? " (decoded at open)" : "") << "\n";
+    if (use.bf16_rows) out << "  const uint16_t* " << bf16_rows_.at(id) << " = nullptr;  // " << type_to_string(n.type) << " " << source << ", bf16 rows for k::embed_bf16\n";
     if (use.linear) {
       const std::string how = quantized ? ", " + attr_string(n, "format") + " panels for k::linear" : use.bf16 ? ", bf16 panels for k::linear" : ", packed for k::linear";
       if (use.bf16) as_f32.dtype = DType::kBF16;
@@ -839,6 +841,7 @@ std::string ModelEmitter::bind_weights() {
     if (n.kind == OpKind::kWeight) {
       const std::string& name = attr_string(n, "name");
       if (use.plain) out << "  w." << plain_.at(id) << " = floats_at(payload, " << layout_.find(name, Layout::kFloats).offset << ");\n";
+      if (use.bf16_rows) out << "  w." << bf16_rows_.at(id) << " = bf16_at(payload, " << layout_.find(name, Layout::kBf16Rows).offset << ");\n";
       if (use.linear && use.bf16) out << "  w." << linear_.at(id) << ".bf16 = bf16_at(payload, " << layout_.find(name, Layout::kBf16Linear).offset << ");\n";
       if (use.linear && !use.bf16) out << "  w." << linear_.at(id) << ".packed = floats_at(payload, " << layout_.find(name, Layout::kLinear).offset << ");\n";
       continue;

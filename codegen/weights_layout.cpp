@@ -19,6 +19,12 @@ namespace {
 
 bool is_constant(const Node& n) { return n.kind == OpKind::kWeight || n.kind == OpKind::kDequantize; }
 
+// An embed reading a BF16 weight constant as its table: the rows it gathers are widened exactly,
+// so the table need not be held as f32 (the interpreter's rule: run_embed, gather_bf16_rows).
+bool is_bf16_table_read(const Node& reader, size_t operand_index, const Node& operand) {
+  return reader.kind == OpKind::kEmbed && operand_index == 0 && operand.kind == OpKind::kWeight && operand.type.dtype == DType::kBF16;
+}
+
 void note_uses(const Graph& g, const std::vector<ValueId>& block, bool bf16, std::map<ValueId, ConstantUse>& uses) {
   for (ValueId id : block) {
     const Node& n = g.node(id);
@@ -32,7 +38,11 @@ void note_uses(const Graph& g, const std::vector<ValueId>& block, bool bf16, std
       }
       if (!is_constant(operand)) continue;
       ConstantUse& use = uses[n.operands[i]];
-      (weight_operand ? use.linear : use.plain) = true;
+      if (is_bf16_table_read(n, i, operand)) {
+        use.bf16_rows = true;
+      } else {
+        (weight_operand ? use.linear : use.plain) = true;
+      }
       // The interpreter's rule (interpreter/interpreter.cpp, pack_bf16_linear_weights): a BF16
       // weight constant, not a quantized one.
       if (weight_operand && bf16 && operand.kind == OpKind::kWeight && operand.type.dtype == DType::kBF16) use.bf16 = true;
@@ -48,6 +58,7 @@ const char* layout_name(Layout l) {
     case Layout::kQuantizedCodes: return "quantized-codes";
     case Layout::kQuantizedScales: return "quantized-scales";
     case Layout::kBf16Linear: return "bf16-linear";
+    case Layout::kBf16Rows: return "bf16-rows";
   }
   return "?";
 }
@@ -72,8 +83,9 @@ std::vector<std::byte> entry_bytes(const Graph& g, const PackedEntry& e) {
   const WeightRef& ref = *g.find_weight(e.weight);
   if (e.layout == Layout::kQuantizedCodes || e.layout == Layout::kQuantizedScales) return quantized_panel_bytes(g, e);
   std::vector<std::byte> out(static_cast<size_t>(e.bytes));
-  if (e.layout == Layout::kRaw) {
+  if (e.layout == Layout::kRaw || e.layout == Layout::kBf16Rows) {  // the stored bytes: bf16 rows are the tensor's own bits
     const std::span<const std::byte> bytes = resident_bytes(ref);
+    if (bytes.size() != out.size()) throw std::logic_error("codegen: @" + e.weight + " holds " + std::to_string(bytes.size()) + " bytes, its entry " + std::to_string(out.size()));
     std::memcpy(out.data(), bytes.data(), bytes.size());
     return out;
   }
@@ -103,6 +115,9 @@ bool computes_bf16(const Graph& graph) {
 std::map<ValueId, ConstantUse> constant_uses(const Graph& graph) {
   std::map<ValueId, ConstantUse> uses;
   note_uses(graph, graph.top(), computes_bf16(graph), uses);
+  for (auto& [id, use] : uses) {
+    if (use.bf16_rows && use.plain) use.bf16_rows = false;  // an f32 copy is held anyway: the embed reads it
+  }
   return uses;
 }
 
@@ -133,10 +148,14 @@ WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, Constan
     const bool linear = l == Layout::kLinear || l == Layout::kBf16Linear;
     if (linear && ref->shape.size() != 2) throw InputError("codegen: linear weight @" + weight + " is not 2-D");
     if (l == Layout::kBf16Linear && ref->dtype != DType::kBF16) throw std::logic_error("codegen: bf16 linear weight @" + weight + " is not BF16");
-    const int64_t bytes = l == Layout::kRaw      ? static_cast<int64_t>(resident_bytes(*ref).size())
-                          : l == Layout::kFloats ? element_count(ref->shape) * 4
-                          : l == Layout::kLinear ? kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4
-                                                 : kernels::packed_bf16_linear_elements(ref->shape[0], ref->shape[1]) * 2;
+    if (l == Layout::kBf16Rows && (ref->dtype != DType::kBF16 || ref->shape.size() != 2)) {
+      throw std::logic_error("codegen: bf16 embedding table @" + weight + " is not a 2-D BF16 tensor");
+    }
+    const int64_t bytes = l == Layout::kRaw        ? static_cast<int64_t>(resident_bytes(*ref).size())
+                          : l == Layout::kFloats   ? element_count(ref->shape) * 4
+                          : l == Layout::kBf16Rows ? element_count(ref->shape) * 2
+                          : l == Layout::kLinear   ? kernels::packed_linear_floats(ref->shape[0], ref->shape[1]) * 4
+                                                   : kernels::packed_bf16_linear_elements(ref->shape[0], ref->shape[1]) * 2;
     place({weight, l, ref->shape, 0, bytes});
   };
   // A quantized linear weight stays quantized: its codes and scales in the fast path's panel order.
@@ -157,6 +176,7 @@ WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, Constan
     }
     const std::string& name = attr_string(n, "name");
     if (use.plain) add(name, Layout::kFloats);
+    if (use.bf16_rows) add(name, Layout::kBf16Rows);
     if (use.linear) add(name, use.bf16 ? Layout::kBf16Linear : Layout::kLinear);
   }
   std::string description = "loopvla packed weights v" + std::to_string(kPackedWeightsVersion) + "\n";

@@ -15,9 +15,10 @@ namespace loopvla::codegen {
 // (kernels::pack_linear_weights layout), for the integer payload and scales of a quantized weight
 // read as floats by some op, as the stored bytes (decoded at open), for a quantized linear
 // weight, as the codes and scales of kernels::pack_quantized_linear (kept quantized in memory),
-// and for a BF16 linear weight of a bf16-precision graph, as kernels::pack_bf16_linear_weights
-// panels of its own bits (never expanded to f32).
-enum class Layout : uint8_t { kFloats, kLinear, kRaw, kQuantizedCodes, kQuantizedScales, kBf16Linear };
+// for a BF16 linear weight of a bf16-precision graph, as kernels::pack_bf16_linear_weights
+// panels of its own bits (never expanded to f32), and for a BF16 embedding table as its own
+// bf16 rows (kernels::embed_bf16 widens the gathered rows).
+enum class Layout : uint8_t { kFloats, kLinear, kRaw, kQuantizedCodes, kQuantizedScales, kBf16Linear, kBf16Rows };
 
 // What a quantized-panel entry is packed from: the dequantize node's payload and scale weights.
 struct QuantizedSource {
@@ -30,6 +31,10 @@ struct ConstantUse {
   bool plain = false;   // read as floats by some op
   bool linear = false;  // the weight operand of a linear or gate_up_swiglu
   bool bf16 = false;    // linear, multiplied in the bf16 GEMM (Layout::kBf16Linear)
+  // A BF16 weight whose only float reads are as an embed's table (operand 0): kept as its bf16
+  // rows (Layout::kBf16Rows), as the interpreter keeps it (gather_bf16_rows), never plain. Reads
+  // as a linear weight (a tied lm_head) keep their own entry beside it.
+  bool bf16_rows = false;
 };
 
 // Whether the graph computes its BF16 linears in bf16 (graph attribute `precision`, set by
@@ -39,6 +44,7 @@ bool computes_bf16(const Graph& graph);
 // Every weight and dequantize node the graph's ops read, with how they read it. A linear weight
 // operand must be a constant: generated code packs weights once, not per step. With bf16
 // precision a linear weight that is a BF16 constant runs the bf16 GEMM, as in the interpreter.
+// A BF16 embedding table read as floats by nothing else is marked bf16_rows, whatever the precision.
 std::map<ValueId, ConstantUse> constant_uses(const Graph& graph);
 
 struct PackedEntry {

@@ -156,6 +156,10 @@ void gelu_tanh(const float* x, float* y, int64_t n);  // tanh approximation
 
 // Rows of `table` picked by `ids` (already range-checked by the caller).
 void embed(const float* table, int64_t hidden, const int64_t* ids, int64_t count, float* y);
+// The same from a BF16 table held as its raw bits: each row widened exactly (bits << 16), so y
+// equals embed's from the table's f32 copy. Lets a runtime keep a vocabulary-sized table at half
+// the bytes when only its gathered rows are ever read as floats.
+void embed_bf16(const uint16_t* table, int64_t hidden, const int64_t* ids, int64_t count, float* y);
 
 struct RopeParams {
   double theta = 10000.0;

@@ -14,10 +14,19 @@
 //
 // Float tensors are f32; linear weights are in kernels::pack_linear_weights layout, or, in a
 // bf16-precision model, kernels::pack_bf16_linear_weights panels of bf16 bits; quantized weights
-// keep their integer payload and scales (panel order for linears, raw where decoded at open).
+// keep their integer payload and scales (panel order for linears, raw where decoded at open); a
+// BF16 embedding table read as floats only by the embedding ("bf16-rows") is the checkpoint's own
+// bf16 bits, row-major, [vocab, hidden] (kernels::embed_bf16 widens the rows a step gathers), so
+// the vocabulary-sized table costs what it costs in the checkpoint, not twice that.
 //
 // Versions: 1 (f32 and quantized entries only); 2 adds bf16 linear panels, and the runtime's
 // threaded kernels. A file of another version is refused by name: regenerate it with the code.
+// bf16-rows entries came later within version 2, deliberately: the header is unchanged, and the
+// entry kinds are the generated table's business, which the layout hash covers (each entry's
+// layout name, shape, offset and size). A runtime generated before bf16-rows existed, given a file
+// that holds such an entry (or the reverse), is refused by the layout hash at open, since code and
+// file are generated together; bumping the version would only have refused, besides, the files
+// whose tables did not change (F32 checkpoints).
 //
 // Integrity, and what open costs: opening checks the header only (magic, version, header size,
 // layout hash, payload size against the file's, reserved bytes zero), which takes microseconds

@@ -114,6 +114,33 @@ TEST(Kernels, RowKernelsMoveTheRowsAsked) {
   EXPECT_EQ(bad, 1);
 }
 
+// A BF16 table's rows are the high halves of f32 values: floats whose low 16 bits are zero
+// (normal, negative, zero, subnormal, infinite, NaN) must come back bit for bit, the same as
+// kernels::embed gives from the f32 table.
+TEST(Kernels, EmbedBf16GathersTheRowsTheF32TableHas) {
+  const std::vector<uint32_t> f32_bits = {0x3f800000u, 0xbfc00000u, 0x00000000u, 0x80000000u, 0x00010000u, 0x7f800000u, 0xff800000u, 0x7fc10000u,
+                                          0x42f70000u, 0xc2280000u, 0x3e800000u, 0x80550000u};  // [4, 3]
+  const int64_t hidden = 3;
+  std::vector<float> table(f32_bits.size());
+  std::vector<uint16_t> bf16(f32_bits.size());
+  for (size_t i = 0; i < f32_bits.size(); ++i) {
+    std::memcpy(&table[i], &f32_bits[i], sizeof(float));
+    bf16[i] = static_cast<uint16_t>(f32_bits[i] >> 16);
+  }
+  const int64_t ids[] = {3, 0, 2, 2, 1};
+  std::vector<float> expected(5 * hidden, -7.0f), got(5 * hidden, -7.0f);
+  kernels::embed(table.data(), hidden, ids, 5, expected.data());
+  kernels::embed_bf16(bf16.data(), hidden, ids, 5, got.data());
+  EXPECT_EQ(std::memcmp(expected.data(), got.data(), got.size() * sizeof(float)), 0);
+  for (int64_t t = 0; t < 5; ++t) {
+    for (int64_t i = 0; i < hidden; ++i) {
+      uint32_t bits = 0;
+      std::memcpy(&bits, &got[static_cast<size_t>(t * hidden + i)], sizeof bits);
+      EXPECT_EQ(bits, f32_bits[static_cast<size_t>(ids[t] * hidden + i)]) << "token " << t << " element " << i;
+    }
+  }
+}
+
 TEST(Kernels, AttentionFastMatchesReferenceOnOddSizes) {
   struct Shape { int64_t q_len, kv_len, q_heads, kv_heads, dim; };
   for (const Shape s : {Shape{1, 1, 1, 1, 2}, Shape{3, 3, 4, 2, 6}, Shape{17, 17, 6, 3, 8}, Shape{255, 255, 8, 2, 16}, Shape{3, 17, 4, 4, 8}}) {

@@ -2,6 +2,7 @@
 // fast path would be. silu is the exception: its exponential is the active ISA path's
 // (activation_fast.inc), with a double-precision reference beside it for the tests.
 #include <cmath>
+#include <cstring>
 
 #include "runtime/kernels/internal.h"
 
@@ -81,6 +82,17 @@ void embed(const float* table, int64_t hidden, const int64_t* ids, int64_t count
   for (int64_t t = 0; t < count; ++t) {
     const float* row = table + ids[t] * hidden;
     for (int64_t i = 0; i < hidden; ++i) y[t * hidden + i] = row[i];
+  }
+}
+
+void embed_bf16(const uint16_t* table, int64_t hidden, const int64_t* ids, int64_t count, float* y) {
+  for (int64_t t = 0; t < count; ++t) {
+    const uint16_t* row = table + ids[t] * hidden;
+    float* out = y + t * hidden;
+    for (int64_t i = 0; i < hidden; ++i) {
+      const uint32_t bits = static_cast<uint32_t>(row[i]) << 16;  // a bf16 is the high half of its f32
+      std::memcpy(out + i, &bits, sizeof bits);
+    }
   }
 }
 

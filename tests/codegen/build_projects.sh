@@ -9,6 +9,8 @@
 #   small-f32-* the same loop model optimized without quantization, small-bf16-* with
 #   --precision bf16 (its shapes are large enough that the kernels run threaded).
 # WORK/qwen2-rt:   the plain decoder of the tests/data/hf-tiny/qwen2 fixture (hidden states, logits).
+# WORK/tied-rt:    the plain decoder of a tiny BF16 qwen3 synth (tied-hf), whose lm_head is the
+#   embedding table: bf16 rows for the embedding beside the lm_head's linear entry.
 # WORK/vision-rt:  a tiny Qwen3-VL loop model with its vision tower for two views, taking camera frames.
 # WORK/starvla-rt: a tiny StarVLA LoopOFT run (tests/reference/make_starvla_run.py: L=3, N=8, f32
 #   .safetensors, stop threshold 0.2) converted and built with the model file's own assets: the
@@ -46,6 +48,8 @@ fi
 "$loopvla" build small-bf16-opt.safetensors -o small-bf16-rt --max-seq-len 256 > /dev/null
 
 "$loopvla" build "$data/hf-tiny/qwen2" -o qwen2-rt > /dev/null
+"$loopvla" synth --preset tiny --arch qwen3 --dtype bf16 --seed 13 -o tied-hf > /dev/null
+"$loopvla" build tied-hf -o tied-rt --max-seq-len 64 > /dev/null
 
 # The vision tower in a generated runtime: the tiny Qwen3-VL synth (f32) converted for two 16x16
 # views (grids 1x4x4), taking 20x12 camera frames that the runtime's preprocessing resizes.
@@ -68,4 +72,4 @@ EOF
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I small-rt "$here/alloc_check.cpp" small-rt/build/libpolicy.a -o alloc_check_small
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I vision-rt "$here/alloc_check.cpp" vision-rt/build/libpolicy.a -o alloc_check_vision
-echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt, vision-rt, starvla-rt and the alloc checks in $work"
+echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt, tied-rt, vision-rt, starvla-rt and the alloc checks in $work"

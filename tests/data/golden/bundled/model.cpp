@@ -2,7 +2,7 @@
 // Qwen3VLForConditionalGeneration: 1 layer(s) before the loop, 2 shared layer(s) iterated up to 4
 // times, action head and cross_attention sufficiency head after every iteration, default recipe
 // adaptive:0.68. Sequence length S: 1..1024; arena 2106496 bytes (memory plan at S = 1024); packed
-// weights 909888 bytes.
+// weights 877120 bytes.
 //
 // The forward pass calls the runtime kernels (runtime/kernels.h) on buffers of one arena whose
 // offsets come from the memory plan; the loop below is the IR's loop, its break the halting rule
@@ -82,7 +82,7 @@ struct Weights {
   k::LinearWeights layers_2_attn_qkv_fused_weight;  // f32[128, 64] @layers.2.attn.qkv.fused_weight, packed for k::linear
   k::LinearWeights layers_1_attn_qkv_fused_weight;  // f32[128, 64] @layers.1.attn.qkv.fused_weight, packed for k::linear
   k::LinearWeights layers_0_attn_qkv_fused_weight;  // f32[128, 64] @layers.0.attn.qkv.fused_weight, packed for k::linear
-  const float* model_embed_tokens_weight = nullptr;  // f32[256, 64] @model.embed_tokens.weight
+  const uint16_t* model_embed_tokens_weight = nullptr;  // bf16[256, 64] @model.embed_tokens.weight, bf16 rows for k::embed_bf16
   const float* tokens_action = nullptr;  // f32[8, 64] @tokens.action
   const float* tokens_sufficiency = nullptr;  // f32[3, 64] @tokens.sufficiency
   const float* model_layers_0_input_layernorm_weight = nullptr;  // f32[64] @model.layers.0.input_layernorm.weight
@@ -164,70 +164,70 @@ void bind_weights(const std::byte* payload, [[maybe_unused]] float* decoded, Wei
   w.layers_2_attn_qkv_fused_weight.packed = floats_at(payload, 263168);
   w.layers_1_attn_qkv_fused_weight.packed = floats_at(payload, 295936);
   w.layers_0_attn_qkv_fused_weight.packed = floats_at(payload, 328704);
-  w.model_embed_tokens_weight = floats_at(payload, 361472);
-  w.tokens_action = floats_at(payload, 427008);
-  w.tokens_sufficiency = floats_at(payload, 429056);
-  w.model_layers_0_input_layernorm_weight = floats_at(payload, 429824);
-  w.model_layers_0_self_attn_q_norm_weight = floats_at(payload, 430080);
-  w.model_layers_0_self_attn_k_norm_weight = floats_at(payload, 430144);
-  w.model_layers_0_self_attn_o_proj_weight.packed = floats_at(payload, 430208);
-  w.model_layers_0_post_attention_layernorm_weight = floats_at(payload, 446592);
-  w.model_layers_0_mlp_down_proj_weight.packed = floats_at(payload, 446848);
-  w.model_layers_1_input_layernorm_weight = floats_at(payload, 479616);
-  w.model_layers_1_self_attn_q_norm_weight = floats_at(payload, 479872);
-  w.model_layers_1_self_attn_k_norm_weight = floats_at(payload, 479936);
-  w.model_layers_1_self_attn_o_proj_weight.packed = floats_at(payload, 480000);
-  w.model_layers_1_post_attention_layernorm_weight = floats_at(payload, 496384);
-  w.model_layers_1_mlp_down_proj_weight.packed = floats_at(payload, 496640);
-  w.model_layers_2_input_layernorm_weight = floats_at(payload, 529408);
-  w.model_layers_2_self_attn_q_norm_weight = floats_at(payload, 529664);
-  w.model_layers_2_self_attn_k_norm_weight = floats_at(payload, 529728);
-  w.model_layers_2_self_attn_o_proj_weight.packed = floats_at(payload, 529792);
-  w.model_layers_2_post_attention_layernorm_weight = floats_at(payload, 546176);
-  w.model_layers_2_mlp_down_proj_weight.packed = floats_at(payload, 546432);
-  w.model_norm_weight = floats_at(payload, 579200);
-  w.heads_action_in_norm_weight = floats_at(payload, 579456);
-  w.heads_action_in_norm_bias = floats_at(payload, 579712);
-  w.heads_action_in_proj_bias = floats_at(payload, 579968);
-  w.heads_action_in_proj_weight.packed = floats_at(payload, 580480);
-  w.heads_action_blocks_0_norm_weight = floats_at(payload, 613248);
-  w.heads_action_blocks_0_norm_bias = floats_at(payload, 613760);
-  w.heads_action_blocks_0_proj_bias = floats_at(payload, 614272);
-  w.heads_action_blocks_0_proj_weight.packed = floats_at(payload, 614784);
-  w.heads_action_blocks_1_norm_weight = floats_at(payload, 680320);
-  w.heads_action_blocks_1_norm_bias = floats_at(payload, 680832);
-  w.heads_action_blocks_1_proj_bias = floats_at(payload, 681344);
-  w.heads_action_blocks_1_proj_weight.packed = floats_at(payload, 681856);
-  w.heads_action_out_norm_weight = floats_at(payload, 747392);
-  w.heads_action_out_norm_bias = floats_at(payload, 747904);
-  w.heads_action_out_proj_bias = floats_at(payload, 748416);
-  w.heads_action_out_proj_weight.packed = floats_at(payload, 748480);
-  w.heads_sufficiency_layers_0_norm_weight = floats_at(payload, 764864);
-  w.heads_sufficiency_layers_0_norm_bias = floats_at(payload, 765120);
-  w.heads_sufficiency_layers_0_q_proj_bias = floats_at(payload, 765376);
-  w.heads_sufficiency_layers_0_q_proj_weight.packed = floats_at(payload, 765632);
-  w.heads_sufficiency_layers_0_k_proj_bias = floats_at(payload, 782016);
-  w.heads_sufficiency_layers_0_k_proj_weight.packed = floats_at(payload, 782272);
-  w.heads_sufficiency_layers_0_v_proj_bias = floats_at(payload, 798656);
-  w.heads_sufficiency_layers_0_v_proj_weight.packed = floats_at(payload, 798912);
-  w.heads_sufficiency_layers_0_o_proj_bias = floats_at(payload, 815296);
-  w.heads_sufficiency_layers_0_o_proj_weight.packed = floats_at(payload, 815552);
-  w.heads_sufficiency_layers_1_norm_weight = floats_at(payload, 831936);
-  w.heads_sufficiency_layers_1_norm_bias = floats_at(payload, 832192);
-  w.heads_sufficiency_layers_1_q_proj_bias = floats_at(payload, 832448);
-  w.heads_sufficiency_layers_1_q_proj_weight.packed = floats_at(payload, 832704);
-  w.heads_sufficiency_layers_1_k_proj_bias = floats_at(payload, 849088);
-  w.heads_sufficiency_layers_1_k_proj_weight.packed = floats_at(payload, 849344);
-  w.heads_sufficiency_layers_1_v_proj_bias = floats_at(payload, 865728);
-  w.heads_sufficiency_layers_1_v_proj_weight.packed = floats_at(payload, 865984);
-  w.heads_sufficiency_layers_1_o_proj_bias = floats_at(payload, 882368);
-  w.heads_sufficiency_layers_1_o_proj_weight.packed = floats_at(payload, 882624);
-  w.heads_sufficiency_out_norm_weight = floats_at(payload, 899008);
-  w.heads_sufficiency_out_norm_bias = floats_at(payload, 899264);
-  w.heads_sufficiency_fc1_bias = floats_at(payload, 899520);
-  w.heads_sufficiency_fc1_weight.packed = floats_at(payload, 899584);
-  w.heads_sufficiency_fc2_bias = floats_at(payload, 907776);
-  w.heads_sufficiency_fc2_weight.packed = floats_at(payload, 907840);
+  w.model_embed_tokens_weight = bf16_at(payload, 361472);
+  w.tokens_action = floats_at(payload, 394240);
+  w.tokens_sufficiency = floats_at(payload, 396288);
+  w.model_layers_0_input_layernorm_weight = floats_at(payload, 397056);
+  w.model_layers_0_self_attn_q_norm_weight = floats_at(payload, 397312);
+  w.model_layers_0_self_attn_k_norm_weight = floats_at(payload, 397376);
+  w.model_layers_0_self_attn_o_proj_weight.packed = floats_at(payload, 397440);
+  w.model_layers_0_post_attention_layernorm_weight = floats_at(payload, 413824);
+  w.model_layers_0_mlp_down_proj_weight.packed = floats_at(payload, 414080);
+  w.model_layers_1_input_layernorm_weight = floats_at(payload, 446848);
+  w.model_layers_1_self_attn_q_norm_weight = floats_at(payload, 447104);
+  w.model_layers_1_self_attn_k_norm_weight = floats_at(payload, 447168);
+  w.model_layers_1_self_attn_o_proj_weight.packed = floats_at(payload, 447232);
+  w.model_layers_1_post_attention_layernorm_weight = floats_at(payload, 463616);
+  w.model_layers_1_mlp_down_proj_weight.packed = floats_at(payload, 463872);
+  w.model_layers_2_input_layernorm_weight = floats_at(payload, 496640);
+  w.model_layers_2_self_attn_q_norm_weight = floats_at(payload, 496896);
+  w.model_layers_2_self_attn_k_norm_weight = floats_at(payload, 496960);
+  w.model_layers_2_self_attn_o_proj_weight.packed = floats_at(payload, 497024);
+  w.model_layers_2_post_attention_layernorm_weight = floats_at(payload, 513408);
+  w.model_layers_2_mlp_down_proj_weight.packed = floats_at(payload, 513664);
+  w.model_norm_weight = floats_at(payload, 546432);
+  w.heads_action_in_norm_weight = floats_at(payload, 546688);
+  w.heads_action_in_norm_bias = floats_at(payload, 546944);
+  w.heads_action_in_proj_bias = floats_at(payload, 547200);
+  w.heads_action_in_proj_weight.packed = floats_at(payload, 547712);
+  w.heads_action_blocks_0_norm_weight = floats_at(payload, 580480);
+  w.heads_action_blocks_0_norm_bias = floats_at(payload, 580992);
+  w.heads_action_blocks_0_proj_bias = floats_at(payload, 581504);
+  w.heads_action_blocks_0_proj_weight.packed = floats_at(payload, 582016);
+  w.heads_action_blocks_1_norm_weight = floats_at(payload, 647552);
+  w.heads_action_blocks_1_norm_bias = floats_at(payload, 648064);
+  w.heads_action_blocks_1_proj_bias = floats_at(payload, 648576);
+  w.heads_action_blocks_1_proj_weight.packed = floats_at(payload, 649088);
+  w.heads_action_out_norm_weight = floats_at(payload, 714624);
+  w.heads_action_out_norm_bias = floats_at(payload, 715136);
+  w.heads_action_out_proj_bias = floats_at(payload, 715648);
+  w.heads_action_out_proj_weight.packed = floats_at(payload, 715712);
+  w.heads_sufficiency_layers_0_norm_weight = floats_at(payload, 732096);
+  w.heads_sufficiency_layers_0_norm_bias = floats_at(payload, 732352);
+  w.heads_sufficiency_layers_0_q_proj_bias = floats_at(payload, 732608);
+  w.heads_sufficiency_layers_0_q_proj_weight.packed = floats_at(payload, 732864);
+  w.heads_sufficiency_layers_0_k_proj_bias = floats_at(payload, 749248);
+  w.heads_sufficiency_layers_0_k_proj_weight.packed = floats_at(payload, 749504);
+  w.heads_sufficiency_layers_0_v_proj_bias = floats_at(payload, 765888);
+  w.heads_sufficiency_layers_0_v_proj_weight.packed = floats_at(payload, 766144);
+  w.heads_sufficiency_layers_0_o_proj_bias = floats_at(payload, 782528);
+  w.heads_sufficiency_layers_0_o_proj_weight.packed = floats_at(payload, 782784);
+  w.heads_sufficiency_layers_1_norm_weight = floats_at(payload, 799168);
+  w.heads_sufficiency_layers_1_norm_bias = floats_at(payload, 799424);
+  w.heads_sufficiency_layers_1_q_proj_bias = floats_at(payload, 799680);
+  w.heads_sufficiency_layers_1_q_proj_weight.packed = floats_at(payload, 799936);
+  w.heads_sufficiency_layers_1_k_proj_bias = floats_at(payload, 816320);
+  w.heads_sufficiency_layers_1_k_proj_weight.packed = floats_at(payload, 816576);
+  w.heads_sufficiency_layers_1_v_proj_bias = floats_at(payload, 832960);
+  w.heads_sufficiency_layers_1_v_proj_weight.packed = floats_at(payload, 833216);
+  w.heads_sufficiency_layers_1_o_proj_bias = floats_at(payload, 849600);
+  w.heads_sufficiency_layers_1_o_proj_weight.packed = floats_at(payload, 849856);
+  w.heads_sufficiency_out_norm_weight = floats_at(payload, 866240);
+  w.heads_sufficiency_out_norm_bias = floats_at(payload, 866496);
+  w.heads_sufficiency_fc1_bias = floats_at(payload, 866752);
+  w.heads_sufficiency_fc1_weight.packed = floats_at(payload, 866816);
+  w.heads_sufficiency_fc2_bias = floats_at(payload, 875008);
+  w.heads_sufficiency_fc2_weight.packed = floats_at(payload, 875072);
 }
 
 // The threaded kernels' scratch at S = kMaxSeq for a pool of `threads` (policy_open sizes it once).
@@ -260,7 +260,7 @@ const ModelInfo kModel = {
     .iterations = kIterations,
     .default_recipe = {POLICY_RECIPE_ADAPTIVE, 0, 0.68},
     .selection = {HaltingSelection::Rule::kArgmax, false},
-    .layout_hash = 0x09a91a036c710c82ull,  // of the packed weights' table bind_weights reads
+    .layout_hash = 0x4c34e56783d316bcull,  // of the packed weights' table bind_weights reads
     .arena_bytes = 2106496,  // the memory plan at S = kMaxSeq
     .scratch_floats = 16384,  // single-threaded kernels
     .context_scratch_floats = context_scratch_floats,  // threaded kernels, for the pool made at open
@@ -285,7 +285,7 @@ int forward(policy_handle& handle, const policy_inputs& in, [[maybe_unused]] con
     return h.fail("token id %lld at position %lld is outside the vocabulary of 256", static_cast<long long>(in.input_ids[bad]), static_cast<long long>(bad));
   }
   float* const embed = f32(arena, 0);  // f32[S, 64]
-  k::embed(w.model_embed_tokens_weight, kHidden, in.input_ids, S, embed);
+  k::embed_bf16(w.model_embed_tokens_weight, kHidden, in.input_ids, S, embed);
 
   // Placement: learned action and sufficiency tokens replace their placeholders
   int64_t* const place_action_positions = i64(arena, 2106240);  // i64[8]

@@ -2,7 +2,7 @@
  * Qwen3VLForConditionalGeneration: 1 layer(s) before the loop, 2 shared layer(s) iterated up to 4
  * times, action head and cross_attention sufficiency head after every iteration, default recipe
  * adaptive:0.68. Sequence length S: 1..1024; arena 2106496 bytes (memory plan at S = 1024); packed
- * weights 909888 bytes.
+ * weights 877120 bytes.
  *
  * This model's half of the C API: its sizes and the fields of its inputs and outputs. The
  * functions (policy_open, policy_step, policy_close, ...) are declared in runtime/policy_api.h,
