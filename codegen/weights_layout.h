@@ -66,8 +66,9 @@ struct WeightsLayout {
 
 WeightsLayout layout_weights(const Graph& graph, const std::map<ValueId, ConstantUse>& uses);
 
-// Writes the packed file atomically (converted to f32 or bf16 panels and packed, or copied as stored, on the way; two
-// passes over the weights, the first for the checksum, so memory stays at one tensor).
+// Writes the packed file atomically (converted to f32 or bf16 panels and packed, or copied as
+// stored, on the way; two passes over the weights, the first for the checksum, so memory stays at
+// one tensor).
 void write_packed_weights(const Graph& graph, const WeightsLayout& layout, const std::string& path);
 
 }  // namespace loopvla::codegen
