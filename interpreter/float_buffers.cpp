@@ -5,7 +5,10 @@ namespace loopvla {
 std::vector<float> FloatBuffers::take(size_t count, Contents contents) {
   if (count < kMinKeptFloats) return std::vector<float>(count, 0.0f);
   std::vector<float> buffer;
-  if (const auto it = kept_.lower_bound(count); it != kept_.end()) {
+  // At most twice the size: lending a far larger buffer to a small value left the large value
+  // that came next without one, so every run faulted in a fresh 6 MB MLP buffer until the kept set
+  // had grown to fit (perf: 15 ms of a 40 ms 2B layer, for the first four runs).
+  if (const auto it = kept_.lower_bound(count); it != kept_.end() && it->first <= 2 * count) {
     buffer = std::move(it->second);
     kept_.erase(it);
     if (contents == Contents::kZeros) {

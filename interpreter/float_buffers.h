@@ -15,7 +15,8 @@ namespace loopvla {
 
 class FloatBuffers {
  public:
-  // `count` floats in a kept buffer with room when there is one (the smallest), else a new one:
+  // `count` floats in a kept buffer with room when there is one (the smallest, and at most twice
+  // the size), else a new one:
   // zeros, or (kStale, for a caller that writes every element) whatever the buffer last held,
   // which spares a pass of stores over memory the kernel is about to write anyway.
   enum class Contents : uint8_t { kZeros, kStale };

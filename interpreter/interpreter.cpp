@@ -179,6 +179,9 @@ class Execution {
   ~Execution() {
     for (HostTensor& t : values_) release(t.f32);
     for (auto& [id, t] : fused_norms_) release(t.f32);
+    for (auto& [id, results] : loop_results_) {
+      for (HostTensor& t : results) release(t.f32);
+    }
   }
   Execution(const Execution&) = delete;
   Execution& operator=(const Execution&) = delete;
