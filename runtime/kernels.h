@@ -152,7 +152,9 @@ void mul(const float* a, const float* b, float* y, int64_t n);
 // agree bit for bit): libm's expf is a call per element, which kept the MLP's activation scalar.
 void silu(const float* x, float* y, int64_t n);
 void gelu(const float* x, float* y, int64_t n);       // x * Phi(x), erf form
-void gelu_tanh(const float* x, float* y, int64_t n);  // tanh approximation
+// The tanh approximation, computed as x / (1 + e^-2u) (u the tanh's argument) with the same
+// exponential as silu (within a few float ulps; the vision tower's MLP activation).
+void gelu_tanh(const float* x, float* y, int64_t n);
 
 // Rows of `table` picked by `ids` (already range-checked by the caller).
 void embed(const float* table, int64_t hidden, const int64_t* ids, int64_t count, float* y);

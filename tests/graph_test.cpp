@@ -193,7 +193,8 @@ TEST(Passes, DeadCodeEliminationDropsUnusedNodesAndWeights) {
 }
 
 // The interpreter's kept buffers: a buffer taken and given back is lent again (the same storage)
-// for a request it fits, zeroed or as it was; buffers it did not lend, and small ones, are freed.
+// for a request it fits and at most doubles, zeroed or as it was; buffers it did not lend, and
+// small ones, are freed.
 TEST(FloatBuffers, LendsBackWhatItKeptAndFreesWhatItDidNotLend) {
   FloatBuffers buffers;
   std::vector<float> big = buffers.take(100000);
@@ -220,6 +221,11 @@ TEST(FloatBuffers, LendsBackWhatItKeptAndFreesWhatItDidNotLend) {
   std::vector<float> next = buffers.take(100000);
   EXPECT_NE(next.data(), foreign_storage) << "a buffer it did not lend is freed, not kept";
   EXPECT_EQ(next.data(), storage) << "the smallest kept buffer that fits";
+  buffers.give(std::move(next));
+  const std::vector<float> small = buffers.take(40000);
+  EXPECT_NE(small.data(), storage) << "not a buffer over twice the size asked for";
+  const std::vector<float> half = buffers.take(60000);
+  EXPECT_EQ(half.data(), storage);
 }
 
 TEST(Interpreter, BadInputsAreNamed) {

@@ -199,6 +199,33 @@ TEST(KernelsIsa, SiluIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
   }
 }
 
+// gelu_tanh likewise: x / (1 + e^-2u) against 0.5 x (1 + tanh u) in double, within (8 + 4 |2u|)
+// float ulps: 2u itself is computed in float, and e^-2u turns its relative rounding into |2u|
+// times as many ulps of the result (where x is very negative and the value tiny); or 1e-36
+// absolute where the value is that small.
+TEST(KernelsIsa, GeluTanhIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
+  const RestoreIsa restore;
+  std::vector<float> x = random_values(4099, 10, 12.0f);
+  for (float edge : {0.0f, -0.0f, 1e-30f, -1e-30f, 30.0f, -30.0f, 100.0f, -100.0f}) x.push_back(edge);
+  std::vector<float> ref(x.size()), fma_bits;
+  kernels::reference::gelu_tanh(x.data(), ref.data(), static_cast<int64_t>(x.size()));
+  for (Isa isa : supported_paths()) {
+    kernels::set_isa(isa);
+    std::vector<float> got(x.size()), one(x.size());
+    kernels::gelu_tanh(x.data(), got.data(), static_cast<int64_t>(x.size()));
+    for (size_t i = 0; i < x.size(); ++i) {
+      const double v = x[i], two_u = std::fabs(1.5957691216057308 * (v + 0.044715 * v * v * v));
+      EXPECT_LE(std::fabs(got[i] - ref[i]), (8.0 + 4.0 * two_u) * std::numeric_limits<float>::epsilon() * std::fabs(ref[i]) + 1e-36)
+          << kernels::isa_name(isa) << " x " << x[i] << " got " << got[i] << " want " << ref[i] << " 2u " << two_u;
+    }
+    for (size_t i = 0; i < x.size(); ++i) kernels::gelu_tanh(&x[i], &one[i], 1);
+    EXPECT_TRUE(same_bits(got, one)) << kernels::isa_name(isa) << ": one element at a time";
+    if (!has_fma(isa)) continue;
+    if (fma_bits.empty()) fma_bits = got;
+    EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa);
+  }
+}
+
 TEST(KernelsIsa, Bf16GemmIsTheSameBitsOnEveryPath) {
   const RestoreIsa restore;
   const int64_t rows = 19, in = 301, out = 70;

@@ -1,6 +1,6 @@
 // Kernels with a single implementation: their cost is memory-bound and the loop is already what a
-// fast path would be. silu is the exception: its exponential is the active ISA path's
-// (activation_fast.inc), with a double-precision reference beside it for the tests.
+// fast path would be. silu and gelu_tanh are the exceptions: their exponential is the active ISA
+// path's (activation_fast.inc), with double-precision references beside them for the tests.
 #include <cmath>
 #include <cstring>
 
@@ -82,19 +82,23 @@ void silu(const float* x, float* y, int64_t n) {
   for (int64_t i = 0; i < n; ++i) y[i] = static_cast<float>(x[i] / (1.0 + std::exp(-static_cast<double>(x[i]))));
 }
 
+// (0.5 v (1 + tanh u) as v / (1 + e^-2u): the same function without 1 + tanh u's cancellation,
+// which even in double loses every digit once v is below about -6.)
+void gelu_tanh(const float* x, float* y, int64_t n) {
+  constexpr double kSqrt2OverPi = 0.79788456080286535588;
+  for (int64_t i = 0; i < n; ++i) {
+    const double v = x[i];
+    y[i] = static_cast<float>(v / (1.0 + std::exp(-2.0 * kSqrt2OverPi * (v + 0.044715 * v * v * v))));
+  }
+}
+
 }  // namespace reference
 
 void gelu(const float* x, float* y, int64_t n) {
   for (int64_t i = 0; i < n; ++i) y[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));
 }
 
-void gelu_tanh(const float* x, float* y, int64_t n) {
-  constexpr float kSqrt2OverPi = 0.79788456080286536f;
-  for (int64_t i = 0; i < n; ++i) {
-    const float v = x[i];
-    y[i] = 0.5f * v * (1.0f + std::tanh(kSqrt2OverPi * (v + 0.044715f * v * v * v)));
-  }
-}
+void gelu_tanh(const float* x, float* y, int64_t n) { fast_kernels().gelu_tanh(x, y, n); }
 
 void embed(const float* table, int64_t hidden, const int64_t* ids, int64_t count, float* y) {
   for (int64_t t = 0; t < count; ++t) {

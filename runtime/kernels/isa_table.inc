@@ -22,6 +22,7 @@ const IsaKernels kTable = {
     attention_fast::attention_heads,
     int8_gemm::quantize_row,
     activation_fast::silu,
+    activation_fast::gelu_tanh,
 };
 
 }  // namespace loopvla::kernels::LOOPVLA_ISA_NAMESPACE
