@@ -23,16 +23,10 @@ namespace loopvla {
 namespace {
 
 namespace fs = std::filesystem;
+using test::read_text;
 using codegen::Layout;
 
 std::string work(const std::string& name) { return std::string(LOOPVLA_CODEGEN_WORK) + "/" + name; }
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // The weight constant the graph's embed op gathers from.
 ValueId embedding_table(const Graph& g) {

@@ -16,6 +16,7 @@ namespace loopvla {
 namespace {
 
 namespace fs = std::filesystem;
+using test::read_text;
 using test::run_cli;
 using test::run_command;
 
@@ -24,13 +25,6 @@ const char* kInstruction = "put both the alphabet soup and the tomato sauce in t
 std::string work(const std::string& name) { return std::string(LOOPVLA_CODEGEN_WORK) + "/" + name; }
 std::string program() { return work("starvla-rt/build/policy"); }
 std::string images() { return " --image " + work("starvla/images/primary.png") + " --image " + work("starvla/images/wrist.png"); }
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // `loopvla run`'s output for the fixture's frames and instruction (written once per test binary).
 const std::string& run_output() {

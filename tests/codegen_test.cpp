@@ -19,17 +19,11 @@ namespace loopvla {
 namespace {
 
 namespace fs = std::filesystem;
+using test::read_text;
 using test::run_cli;
 using test::run_command;
 
 std::string work(const std::string& name) { return std::string(LOOPVLA_CODEGEN_WORK) + "/" + name; }
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // The generated forward pass and C API of the bundled model, byte for byte. To accept a change:
 // LOOPVLA_REGENERATE_GOLDEN=1 ctest -R Codegen.Golden (then review the diff in tests/data/golden).

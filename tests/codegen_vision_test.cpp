@@ -16,6 +16,7 @@ namespace loopvla {
 namespace {
 
 namespace fs = std::filesystem;
+using test::read_text;
 using test::run_cli;
 using test::run_command;
 
@@ -38,13 +39,6 @@ void write_frame_inputs(const std::string& path, int64_t views, int64_t height, 
   tensors.push_back(tensor_from_bytes("frames", DType::kU8, {views, height, width, 3}, std::as_bytes(std::span(frames))));
   tensors.push_back(tensor_from_bytes("input_ids", DType::kI64, {static_cast<int64_t>(ids.size())}, std::as_bytes(std::span(ids))));
   write_safetensors(path, std::move(tensors), {});
-}
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
 }
 
 TEST(CodegenVision, PolicyHeaderTakesCameraFrames) {

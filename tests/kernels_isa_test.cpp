@@ -174,56 +174,44 @@ TEST(KernelsIsa, AttentionOnEveryPathAndFmaPathsAgreeBitForBit) {
   }
 }
 
-// silu's exponential is the paths' own: within 4 float ulps of the double-precision value (below
-// x = -88, where e^-x is clamped, within 1e-36 of a value that small), every FMA path the same bits, and an element's
-// bits the same whatever n (the vector body and the scalar tail).
-TEST(KernelsIsa, SiluIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
+// An activation on every path against its double-precision reference: within `ulps(x)` float
+// ulps (or 1e-36 absolute where the value is that small), an element's bits the same whatever n
+// (the vector body and the scalar tail), and every FMA path the same bits.
+using Activation = void (*)(const float*, float*, int64_t);
+void expect_activation_on_every_path(Activation fast, Activation reference, std::vector<float> x, double (*ulps)(double), const char* name) {
   const RestoreIsa restore;
-  std::vector<float> x = random_values(4099, 9, 30.0f);
-  for (float edge : {0.0f, -0.0f, 1e-30f, -1e-30f, 87.5f, -87.5f, 100.0f, -100.0f}) x.push_back(edge);
+  for (float edge : {0.0f, -0.0f, 1e-30f, -1e-30f, 30.0f, -30.0f, 87.5f, -87.5f, 100.0f, -100.0f}) x.push_back(edge);
   std::vector<float> ref(x.size()), fma_bits;
-  kernels::reference::silu(x.data(), ref.data(), static_cast<int64_t>(x.size()));
-  for (Isa isa : supported_paths()) {
-    kernels::set_isa(isa);
-    std::vector<float> got(x.size()), tail(x.size());
-    kernels::silu(x.data(), got.data(), static_cast<int64_t>(x.size()));
-    for (size_t i = 0; i < x.size(); ++i) {
-      EXPECT_LE(std::fabs(got[i] - ref[i]), 4.0f * std::numeric_limits<float>::epsilon() * std::fabs(ref[i]) + 1e-36f)
-          << kernels::isa_name(isa) << " x " << x[i];
-    }
-    for (size_t i = 0; i < x.size(); ++i) kernels::silu(&x[i], &tail[i], 1);
-    EXPECT_TRUE(same_bits(got, tail)) << kernels::isa_name(isa) << ": one element at a time";
-    if (!has_fma(isa)) continue;
-    if (fma_bits.empty()) fma_bits = got;
-    EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa);
-  }
-}
-
-// gelu_tanh likewise: x / (1 + e^-2u) against 0.5 x (1 + tanh u) in double, within (8 + 4 |2u|)
-// float ulps: 2u itself is computed in float, and e^-2u turns its relative rounding into |2u|
-// times as many ulps of the result (where x is very negative and the value tiny); or 1e-36
-// absolute where the value is that small.
-TEST(KernelsIsa, GeluTanhIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
-  const RestoreIsa restore;
-  std::vector<float> x = random_values(4099, 10, 12.0f);
-  for (float edge : {0.0f, -0.0f, 1e-30f, -1e-30f, 30.0f, -30.0f, 100.0f, -100.0f}) x.push_back(edge);
-  std::vector<float> ref(x.size()), fma_bits;
-  kernels::reference::gelu_tanh(x.data(), ref.data(), static_cast<int64_t>(x.size()));
+  reference(x.data(), ref.data(), static_cast<int64_t>(x.size()));
   for (Isa isa : supported_paths()) {
     kernels::set_isa(isa);
     std::vector<float> got(x.size()), one(x.size());
-    kernels::gelu_tanh(x.data(), got.data(), static_cast<int64_t>(x.size()));
+    fast(x.data(), got.data(), static_cast<int64_t>(x.size()));
     for (size_t i = 0; i < x.size(); ++i) {
-      const double v = x[i], two_u = std::fabs(1.5957691216057308 * (v + 0.044715 * v * v * v));
-      EXPECT_LE(std::fabs(got[i] - ref[i]), (8.0 + 4.0 * two_u) * std::numeric_limits<float>::epsilon() * std::fabs(ref[i]) + 1e-36)
-          << kernels::isa_name(isa) << " x " << x[i] << " got " << got[i] << " want " << ref[i] << " 2u " << two_u;
+      EXPECT_LE(std::fabs(got[i] - ref[i]), ulps(x[i]) * std::numeric_limits<float>::epsilon() * std::fabs(ref[i]) + 1e-36)
+          << name << " " << kernels::isa_name(isa) << " x " << x[i] << " got " << got[i] << " want " << ref[i];
     }
-    for (size_t i = 0; i < x.size(); ++i) kernels::gelu_tanh(&x[i], &one[i], 1);
-    EXPECT_TRUE(same_bits(got, one)) << kernels::isa_name(isa) << ": one element at a time";
+    for (size_t i = 0; i < x.size(); ++i) fast(&x[i], &one[i], 1);
+    EXPECT_TRUE(same_bits(got, one)) << name << " " << kernels::isa_name(isa) << ": one element at a time";
     if (!has_fma(isa)) continue;
     if (fma_bits.empty()) fma_bits = got;
-    EXPECT_TRUE(same_bits(fma_bits, got)) << kernels::isa_name(isa);
+    EXPECT_TRUE(same_bits(fma_bits, got)) << name << " " << kernels::isa_name(isa);
   }
+}
+
+// silu's exponential is the paths' own: within 4 ulps (below x = -88, where e^-x is clamped,
+// within 1e-36 of a value that small).
+TEST(KernelsIsa, SiluIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
+  expect_activation_on_every_path(kernels::silu, kernels::reference::silu, random_values(4099, 9, 30.0f), [](double) { return 4.0; }, "silu");
+}
+
+// gelu_tanh as x / (1 + e^-2u): within (8 + 4 |2u|) ulps, since 2u itself is computed in float and
+// e^-2u turns its relative rounding into |2u| times as many ulps of the (tiny) result for very
+// negative x.
+TEST(KernelsIsa, GeluTanhIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
+  expect_activation_on_every_path(
+      kernels::gelu_tanh, kernels::reference::gelu_tanh, random_values(4099, 10, 12.0f),
+      [](double v) { return 8.0 + 4.0 * std::fabs(1.5957691216057308 * (v + 0.044715 * v * v * v)); }, "gelu_tanh");
 }
 
 TEST(KernelsIsa, Bf16GemmIsTheSameBitsOnEveryPath) {

@@ -26,6 +26,7 @@ class ScratchDir {
 std::string data_path(const std::string& relative);  // under tests/data
 void write_bytes(const std::string& path, const std::vector<uint8_t>& bytes);
 std::vector<uint8_t> read_bytes(const std::string& path);
+std::string read_text(const std::string& path);  // the whole file ("" when it cannot be read)
 
 // A safetensors image: 8-byte length of `header` (as given, no padding), the header, then
 // `data_bytes` bytes of filler.
