@@ -86,9 +86,9 @@ TEST(VisionKernels, SegmentAttentionStaysInsideEachSegment) {
   const std::vector<float> q = {1, 0, 0, 1, 5, 5}, k = {0, 1, 1, 0, 2, 2}, v = {1, 2, 3, 4, 7, 9};
   std::vector<float> out(6);
   ThreadPool pool(1);
-  std::vector<float> scratch(64);
+  std::vector<float> scratch(static_cast<size_t>(kernels::attention_context_scratch_floats(2, dim, pool.size())));  // the longest segment's
   kernels::segment_attention(kernels::Mode::kFast, q.data(), k.data(), v.data(), 1, dim, 1.0f, std::vector<int64_t>{2, 1}, out.data(),
-                             {&pool, scratch.data(), 64});
+                             {&pool, scratch.data(), static_cast<int64_t>(scratch.size())});
   EXPECT_FLOAT_EQ(out[4], 7.0f);
   EXPECT_FLOAT_EQ(out[5], 9.0f);
   // Rows 0-1: softmax over the two keys of the first segment only.
