@@ -1,7 +1,8 @@
 // The fast f32 GEMM over weights packed once (pack_linear_weights: panels of kLinearPanel outputs,
 // k-major), cache-blocked and threaded (gemm_driver.h's loop nest; from the GEMM prototype):
 //   for each column tile of kTilePanels panels (a thread's contiguous range of them)
-//     for each k block of kBlockK (the tile's kBlockK x 64 weights, 128 KB, stay in L2)
+//     for each k block of kBlockK (the tile's kBlockK x 64 weights, 256 KB, stay in L2: blocks of
+//     512 were 4-5% slower on the 2B shapes, the register tile's start and end costing more than L2)
 //       for each row tile of kTileRows rows: the register tile, kBlockK multiply-adds deep
 // Weights come from memory once per call; x (L2/L3) is re-read per column tile, from a repacked
 // copy [k block][row tile][k][kTileRows] when the caller gives scratch (one contiguous stream for
@@ -49,7 +50,7 @@ constexpr int kTileRows = 6, kTilePanels = 2;  // 24 of 32 zmm accumulate
 constexpr int kTileRows = 3, kTilePanels = 1;  // 12 of 16 ymm accumulate
 #endif
 static_assert(kGemmRowTile % kTileRows == 0, "linear_context_scratch_floats rounds rows to kGemmRowTile");
-constexpr int64_t kBlockK = 512;
+constexpr int64_t kBlockK = 1024;
 
 int64_t row_tiles(int64_t rows) { return (rows + kTileRows - 1) / kTileRows; }
 
