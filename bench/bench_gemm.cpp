@@ -8,13 +8,16 @@
 //   int4  the same with int4:g32 weights unpacked to s8 per column tile
 // Prints GFLOP/s (median of the repetitions, nominal 2*M*K*N flops) and the throughput ratios
 // int8/bf16, int8/f32, bf16/f32 of the same path in the same run.
-//   bench_gemm [REPEATS] [--quick] [--threads N] [--isa NAME] [--rows M]...
+//   bench_gemm [REPEATS] [--quick] [--threads N] [--isa NAME] [--rows M]... [--layer S [--precision f32|bf16]]
 //   (--quick: small shapes only; default 2 threads, every supported path, M = 256; each --rows
-//   adds a sequence length M, measured in turn: 64 and 1024 bracket the control steps)
+//   adds a sequence length M, measured in turn: 64 and 1024 bracket the control steps; --layer S:
+//   the 2B layer's four GEMMs in a row at S rows, REPEATS timed runs, JSON lines for peers.sh;
+//   --precision: that one only)
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -103,6 +106,37 @@ void bench_shape(const Shape& s, int64_t rows, const kernels::ExecContext& conte
   std::printf("  %-13s %7.1f %7.1f %7.1f %7.1f | %6.2fx %6.2fx %6.2fx\n", s.name, f32, bf16, int8, int4, int8 / bf16, int8 / f32, bf16 / f32);
 }
 
+// --layer S: the 2B layer's four GEMMs (qkv, o, gate_up, down) at S rows timed in a row, as
+// bench/peers.sh's oneDNN runner times its own (all four weight sets resident, so each call's
+// weights come from memory as in a layer): one JSON line per precision, in that runner's fields.
+void bench_layer_gemms(int64_t rows, const std::string& only, const kernels::ExecContext& context, int runs, int threads) {
+  std::vector<std::unique_ptr<Operands>> gemms;
+  std::vector<const Shape*> shapes;
+  for (const Shape& s : kShapes) {
+    if (s.small) continue;
+    gemms.push_back(std::make_unique<Operands>(s, rows));
+    shapes.push_back(&s);
+  }
+  const std::pair<const char*, kernels::LinearWeights Operands::*> precisions[] = {{"f32", &Operands::f32}, {"bf16", &Operands::bf16}};
+  for (const auto& [name, weights] : precisions) {
+    if (!only.empty() && only != name) continue;
+    std::vector<double> ms;
+    for (int i = 0; i < 1 + runs; ++i) {  // one warm-up
+      const auto start = std::chrono::steady_clock::now();
+      for (size_t g = 0; g < gemms.size(); ++g) {
+        Operands& o = *gemms[g];
+        kernels::linear(kernels::Mode::kFast, o.x.data(), rows, shapes[g]->in, o.*weights, shapes[g]->out, nullptr, o.y.data(), context);
+      }
+      if (i > 0) ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    }
+    std::vector<double> sorted = ms;
+    std::sort(sorted.begin(), sorted.end());
+    std::printf("{\"precision\": \"%s\", \"ms\": %.3f, \"runs_ms\": [", name, sorted[(sorted.size() - 1) / 2]);
+    for (size_t i = 0; i < ms.size(); ++i) std::printf("%s%.3f", i ? ", " : "", ms[i]);
+    std::printf("], \"threads\": %d}\n", threads);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -111,6 +145,8 @@ int main(int argc, char** argv) {
   bool quick = false;
   std::vector<kernels::Isa> paths;
   std::vector<int64_t> row_counts;
+  int64_t layer_rows = 0;
+  std::string layer_precision;
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -120,13 +156,19 @@ int main(int argc, char** argv) {
         threads = std::atoi(argv[++i]);
       } else if (a == "--rows" && i + 1 < argc) {
         row_counts.push_back(std::max(1, std::atoi(argv[++i])));
+      } else if (a == "--layer" && i + 1 < argc) {
+        layer_rows = std::max(1, std::atoi(argv[++i]));
+      } else if (a == "--precision" && i + 1 < argc) {
+        layer_precision = argv[++i];
       } else if (a == "--isa" && i + 1 < argc) {
         paths.push_back(kernels::parse_isa(argv[++i]));
       } else {
         repeats = std::max(1, std::atoi(argv[i]));
       }
     }
+    if (layer_rows > 0) row_counts = {layer_rows};
     if (row_counts.empty()) row_counts.push_back(256);
+    const kernels::Isa layer_isa = paths.empty() ? kernels::best_isa() : paths.front();  // --layer: one path
     if (paths.empty()) {
       for (kernels::Isa isa : kernels::kAllIsas) {
         if (kernels::isa_supported(isa)) paths.push_back(isa);
@@ -138,6 +180,11 @@ int main(int argc, char** argv) {
     for (const Shape& s : kShapes) floats = std::max(floats, kernels::linear_context_scratch_floats(most_rows, s.in, pool.size()));
     std::vector<float> scratch(static_cast<size_t>(floats));
     const kernels::ExecContext context{&pool, scratch.data(), floats};
+    if (layer_rows > 0) {
+      kernels::set_isa(layer_isa);
+      bench_layer_gemms(layer_rows, layer_precision, context, repeats, pool.size());
+      return 0;
+    }
     std::printf("%d thread(s); GFLOP/s (median of %d), then throughput ratios in the same run\n", pool.size(), repeats);
     for (kernels::Isa isa : paths) {
       kernels::set_isa(isa);

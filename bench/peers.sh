@@ -11,6 +11,9 @@
 #   torch-f32 / torch-bf16       Debian's python3-torch, plain ops (bf16: oneDNN)
 #   onednn-f32 / onednn-bf16     oneDNN matmul on the layer's four GEMMs only (qkv, o, gate_up,
 #                                down), weights reordered once (bench/peers/onednn_matmul.cpp)
+#   loopvla-gemms-f32 / -bf16    our GEMMs on the same four shapes, timed the same way
+#                                (bench_gemm --layer S; bf16: x is f32 and rounded in the call,
+#                                where oneDNN is handed bf16)
 # Every runner computes final_norm(layer(x)) (the model's final RMSNorm is part of loopvla's graph;
 # it is S*2048 multiply-adds) except oneDNN (GEMMs only). Prints one table: median ms per layer,
 # GFLOP/s, the speed ratio to ORT f32 and to PyTorch bf16 measured in this run, threads, peak RSS,
@@ -47,7 +50,7 @@ peer="$build/bench/bench_peer_loopvla"
 py=/usr/bin/python3  # Debian's interpreter: its python3-* packages, whatever python3 is first on PATH
 peers="$root/bench/peers"
 mkdir -p "$work"
-for f in "$loopvla" "$peer"; do
+for f in "$loopvla" "$peer" "$build/bench/bench_gemm"; do
   [ -x "$f" ] || { echo "peers.sh: $f not found (build with -DLOOPVLA_BENCH=ON)" >&2; exit 1; }
 done
 log() { echo "== $*" >&2; }
@@ -143,6 +146,7 @@ for s in "${seqs[@]}"; do
   done
   for d in f32 bf16; do
     record "onednn-$d" "$s" env OMP_NUM_THREADS="$threads" "$onednn" "$s" "$runs" 1 "$d"
+    record "loopvla-gemms-$d" "$s" "$build/bench/bench_gemm" "$runs" --layer "$s" --precision "$d" --threads "$threads"
   done
 done
 

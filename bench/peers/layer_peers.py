@@ -283,10 +283,10 @@ def table(results_path, work):
     by = {(r["runner"], r["S"]): r for r in rows}
     total, linear = flops(c, 1)
     print("FLOPs per layer: 2*S*P_linear + 2*S^2*heads*head_dim (causal QK^T + PV), P_linear = "
-          f"{linear // 2 / 1e6:.2f} M; GEMM-only runners (onednn-*) count 2*S*P_linear only.")
+          f"{linear // 2 / 1e6:.2f} M; GEMM-only runners (onednn-*, loopvla-gemms-*) count 2*S*P_linear only.")
     print("ms: median of the timed runs after warm-up; ratios: the runner's speed over the peer's (>1 = faster),"
           " same run.\n")
-    head = f"{'S':>5} {'runner':<16} {'ms/layer':>10} {'GFLOP/s':>8} {'vs ORT f32':>10} {'vs torch bf16':>13} {'threads':>7} {'peak RSS MB':>11} {'1-cos vs lv-f32':>15} {'max|diff|':>10}"
+    head = f"{'S':>5} {'runner':<18} {'ms/layer':>10} {'GFLOP/s':>8} {'vs ORT f32':>10} {'vs torch bf16':>13} {'threads':>7} {'peak RSS MB':>11} {'1-cos vs lv-f32':>15} {'max|diff|':>10}"
     print(head)
     print("-" * len(head))
     for s in seqs:
@@ -300,10 +300,11 @@ def table(results_path, work):
             if r is None:
                 continue
             if "error" in r:
-                print(f"{s:>5} {name:<16} {'failed: ' + r['error']}")
+                print(f"{s:>5} {name:<18} {'failed: ' + r['error']}")
                 continue
             ms = r["ms"]
-            gflops = (gemm if name.startswith("onednn") else full) / (ms * 1e6)
+            gemms_only = name.startswith("onednn") or "-gemms-" in name
+            gflops = (gemm if gemms_only else full) / (ms * 1e6)
             vs_ort = f"{ort / ms:.2f}x" if ort else "-"
             vs_tbf = f"{tbf / ms:.2f}x" if tbf else "-"
             cos_s, diff_s = "-", "-"
@@ -313,14 +314,16 @@ def table(results_path, work):
                 if y.shape == ref.shape:
                     cos_s = f"{1 - np.dot(y, ref) / (np.linalg.norm(y) * np.linalg.norm(ref)):.1e}"
                     diff_s = f"{np.max(np.abs(y - ref)):.2e}"
-            elif name.startswith("onednn"):
+            elif gemms_only:
                 cos_s = diff_s = "(GEMMs)"
             rss = r.get("rss_mb")
-            print(f"{s:>5} {name:<16} {ms:>10.2f} {gflops:>8.1f} {vs_ort:>10} {vs_tbf:>13} {r.get('threads', '-'):>7} "
+            print(f"{s:>5} {name:<18} {ms:>10.2f} {gflops:>8.1f} {vs_ort:>10} {vs_tbf:>13} {r.get('threads', '-'):>7} "
                   f"{(f'{rss:.0f}' if rss else '-'):>11} {cos_s:>15} {diff_s:>10}")
-        # Issue 13's targets, as speed ratios of this run (oneDNN: its GEMMs against our whole layer).
+        # Issue 13's targets, as speed ratios of this run (oneDNN: its GEMMs against our GEMMs, and
+        # against our whole layer).
         targets = [("loopvla-f32", "ort-f32", 1.25), ("loopvla-bf16", "torch-bf16", 2.0),
-                   ("loopvla-bf16", "onednn-bf16", 1.0), ("loopvla-int8", "loopvla-bf16", 1.3)]
+                   ("loopvla-gemms-bf16", "onednn-bf16", 1.0), ("loopvla-bf16", "onednn-bf16", 1.0),
+                   ("loopvla-int8", "loopvla-bf16", 1.3)]
         shown = []
         for ours, peer, want in targets:
             a, b = by.get((ours, s), {}).get("ms"), by.get((peer, s), {}).get("ms")
