@@ -135,8 +135,8 @@ TEST(KernelsIsa, Bf16ValuesInTheF32GemmGiveTheBitsOfTheirF32Values) {
   }
 }
 
-// The paths block queries and keys differently (8 or 6 queries per score tile, value tiles of 8 or
-// 4 vectors, a scalar fallback where v_dim is not a whole number of vectors): every case must give
+// The paths block queries and keys differently (8 or 6 queries per score and value tile, value
+// tiles of 3 or 2 vectors, a scalar fallback where v_dim is not a whole number of vectors): every case must give
 // the FMA paths the same bits. Lengths past one query block and one key block, none a multiple.
 TEST(KernelsIsa, AttentionOnEveryPathAndFmaPathsAgreeBitForBit) {
   const RestoreIsa restore;

@@ -27,13 +27,13 @@ using simd::load;
 using simd::Vec;
 
 // The register tiles: a block of up to kQueryRows queries' scores against kKeyVecs vectors of keys
-// (the keys' vectors loaded once per d for all the block's queries), and up to kValueRows queries'
-// outputs over kValueVecs vectors of value columns (each value row loaded once per key for them).
+// (the keys' vectors loaded once per d for all the block's queries), and the same block's outputs
+// over kValueVecs vectors of value columns (each value vector loaded once per key for all of the
+// block's queries: a head's value rows are read once per block, which at S = 1024 come from L3).
 constexpr int kKeyVecs = 2;
 constexpr int64_t kKeyTile = kKeyVecs * kLanes;
 constexpr int kQueryRows = kLanes == 16 ? 8 : 6;  // 16 (of 32 zmm) / 12 (of 16) accumulators
-constexpr int kValueRows = 3;
-constexpr int kValueVecs = kLanes == 16 ? 8 : 4;  // 24 / 12 accumulators
+constexpr int kValueVecs = kLanes == 16 ? 3 : 2;  // 24 / 12 accumulators
 static_assert(kKeyTile <= kAttentionKeyBlock && kAttentionKeyBlock % kKeyTile == 0, "keys are padded to kAttentionKeyBlock");
 static_assert(kQueryRows <= kAttentionQueryBlock, "the scratch holds kAttentionQueryBlock rows of scores");
 
@@ -117,38 +117,46 @@ void apply_mask(const AttentionMask& mask, int64_t t, int64_t kv_len, float scal
   for (int64_t j = visible; j < kv_len; ++j) scores[j] = kMasked;
 }
 
-// out_r[c] = inv_total_r * sum over keys j of p_r[j] v[j, c] for rows r of a block and the value
+// out_r[c] = inv_total_r * sum over keys j of p_r[j] v[j, c] for the block's R rows and the value
 // columns [c0, c0 + V * kLanes): each output the chain of fused multiply-adds over j in order from
 // 0, keys with p = 0 (masked) skipped, then one multiply.
 template <int R, int V>
-void value_tile(const QueryBlock& b, int r0, const float* v, int64_t v_stride, int64_t c0, const float* inv_total, float* const* out) {
+void value_tile(const QueryBlock& b, const float* v, int64_t v_stride, int64_t c0, const float* inv_total, float* const* out) {
   int64_t keys = 0;
-  for (int r = 0; r < R; ++r) keys = std::max(keys, b.keys[r0 + r]);
+  for (int r = 0; r < R; ++r) keys = std::max(keys, b.keys[r]);
   Vec acc[R][V] = {};
   for (int64_t j = 0; j < keys; ++j) {
     Vec values[V];
     for (int i = 0; i < V; ++i) values[i] = load(v + j * v_stride + c0 + i * kLanes);
     for (int r = 0; r < R; ++r) {
-      const float p = j < b.keys[r0 + r] ? b.scores[(r0 + r) * b.stride + j] : 0.0f;
+      const float p = j < b.keys[r] ? b.scores[r * b.stride + j] : 0.0f;
       if (p == 0.0f) continue;
       for (int i = 0; i < V; ++i) acc[r][i] += p * values[i];
     }
   }
   for (int r = 0; r < R; ++r) {
     for (int i = 0; i < V; ++i) {
-      const Vec scaled = acc[r][i] * inv_total[r0 + r];
-      std::memcpy(out[r0 + r] + c0 + i * kLanes, &scaled, sizeof scaled);
+      const Vec scaled = acc[r][i] * inv_total[r];
+      std::memcpy(out[r] + c0 + i * kLanes, &scaled, sizeof scaled);
     }
   }
 }
 
-// value_tile over every column of rows [r0, r0 + R): whole kValueVecs chunks, then the vectors left.
+// value_tile over every column of rows [0, R): whole kValueVecs chunks, then the vectors left.
 template <int R, int V = kValueVecs>
-void value_columns(const QueryBlock& b, int r0, const float* v, int64_t v_stride, int64_t c0, int64_t vecs, const float* inv_total,
-                   float* const* out) {
+void value_columns(const QueryBlock& b, const float* v, int64_t v_stride, int64_t c0, int64_t vecs, const float* inv_total, float* const* out) {
   if constexpr (V > 0) {
-    for (; vecs >= V; vecs -= V, c0 += V * kLanes) value_tile<R, V>(b, r0, v, v_stride, c0, inv_total, out);
-    value_columns<R, V - 1>(b, r0, v, v_stride, c0, vecs, inv_total, out);
+    for (; vecs >= V; vecs -= V, c0 += V * kLanes) value_tile<R, V>(b, v, v_stride, c0, inv_total, out);
+    value_columns<R, V - 1>(b, v, v_stride, c0, vecs, inv_total, out);
+  }
+}
+
+// value_columns<R> for the block's row count (1..kQueryRows).
+template <int R = kQueryRows>
+void value_rows(const QueryBlock& b, const float* v, int64_t v_stride, int64_t vecs, const float* inv_total, float* const* out) {
+  if constexpr (R > 0) {
+    if (b.rows == R) return value_columns<R>(b, v, v_stride, 0, vecs, inv_total, out);
+    value_rows<R - 1>(b, v, v_stride, vecs, inv_total, out);
   }
 }
 
@@ -167,9 +175,7 @@ void weighted_values(const QueryBlock& b, const float* v, int64_t v_stride, int6
     }
     return;
   }
-  int r0 = 0;
-  for (; r0 + kValueRows <= b.rows; r0 += kValueRows) value_columns<kValueRows>(b, r0, v, v_stride, 0, v_dim / kLanes, inv_total, out);
-  for (; r0 < b.rows; ++r0) value_columns<1>(b, r0, v, v_stride, 0, v_dim / kLanes, inv_total, out);
+  value_rows(b, v, v_stride, v_dim / kLanes, inv_total, out);
 }
 
 // Reductions over a score row in kReductionLanes interleaved partials (element j in lane j mod

@@ -15,7 +15,7 @@ namespace {
 
 // a * b + c: fused where the path has FMA, spelled out so the compiler's contraction choices
 // (which differ between a loop's vector body and its scalar epilogue) cannot change the bits.
-inline float madd(float a, float b, float c) {
+[[gnu::always_inline]] inline float madd(float a, float b, float c) {
 #if defined(__FMA__)
   return std::fma(a, b, c);
 #else
@@ -23,12 +23,13 @@ inline float madd(float a, float b, float c) {
 #endif
 }
 
-// e^x, branch-free: x = n ln2 + r with |r| <= ln2 / 2, e^r by a degree-6 polynomial (Taylor,
+// e^x, branch-free (always inlined: a call per element would keep the callers' loops scalar):
+// x = n ln2 + r with |r| <= ln2 / 2, e^r by a degree-6 polynomial (Taylor,
 // within 2 float ulps on that range), times 2^n built in the exponent bits. x is clamped to
 // [-87, 88] first: below, the result is about 2^-126 (e^x is below float's normal range there);
 // above, about 1.6e38 (e^88.7 would overflow; callers divide by 1 + e^x, where the difference
 // is lost). NaN stays NaN (an overflowed score must not turn into a weight).
-inline float exp_approx(float input) {
+[[gnu::always_inline]] inline float exp_approx(float input) {
   float x = input > -87.0f ? input : -87.0f;  // NaN takes the clamp, then is restored below
   x = x < 88.0f ? x : 88.0f;
   const float n = std::nearbyint(x * 1.44269504088896341f);
