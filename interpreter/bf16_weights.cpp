@@ -48,22 +48,12 @@ PackedBuffer::PackedBuffer(PackedBuffer&& other) noexcept : data_(other.data_), 
 
 namespace {
 
-// Elements of `packing`'s layout for `out` outputs (for a multiple of kLinearPanel: where that panel begins).
-int64_t packed_elements(Bf16Packing packing, int64_t out, int64_t in) {
-  return packing == Bf16Packing::kF32Gemm ? kernels::packed_linear_floats(out, in) : kernels::packed_bf16_linear_elements(out, in);
-}
-
-void pack_panel(Bf16Packing packing, const uint16_t* bits, int64_t count, int64_t in, uint16_t* packed) {
-  if (packing == Bf16Packing::kF32Gemm) return kernels::pack_linear_bf16_values(bits, count, in, packed);
-  kernels::pack_bf16_linear_weights(bits, count, in, packed);
-}
-
 }  // namespace
 
-PackedBuffer pack_bf16_weight(const WeightRef& weight, Bf16Packing packing, ThreadPool* pool) {
+PackedBuffer pack_bf16_weight(const WeightRef& weight, ThreadPool* pool) {
   const int64_t out = weight.shape[0], in = weight.shape[1];
   const int64_t panels = (out + kernels::kLinearPanel - 1) / kernels::kLinearPanel;
-  PackedBuffer packed(static_cast<size_t>(packed_elements(packing, out, in)));
+  PackedBuffer packed(static_cast<size_t>(kernels::packed_bf16_linear_elements(out, in)));
   std::vector<std::exception_ptr> errors(static_cast<size_t>(pool != nullptr ? pool->size() : 1));
   parallel_for(pool, panels, [&](int64_t begin, int64_t end, int thread) {
     try {
@@ -74,7 +64,7 @@ PackedBuffer pack_bf16_weight(const WeightRef& weight, Bf16Packing packing, Thre
         read_rows(weight, first, count, in * 2, rows);
         bits.resize(static_cast<size_t>(count * in));
         std::memcpy(bits.data(), rows.data(), rows.size());  // the file's bytes may be unaligned for uint16_t
-        pack_panel(packing, bits.data(), count, in, packed.data() + packed_elements(packing, first, in));
+        kernels::pack_bf16_linear_weights(bits.data(), count, in, packed.data() + kernels::packed_bf16_linear_elements(first, in));
       }
     } catch (...) {
       errors[static_cast<size_t>(thread)] = std::current_exception();  // parallel_for's jobs must not throw

@@ -1,6 +1,7 @@
-// BF16 checkpoint weights held as bf16 by the interpreter's f32 compute: linear weights packed once
-// from the file into the f32 GEMM's layout (kernels::pack_linear_bf16_values), embedding rows
-// widened to f32 only when gathered. Neither makes an f32 copy of a weight.
+// BF16 checkpoint weights held as bf16 by the interpreter: linear weights packed once from the file
+// into the bf16 pair layout (kernels::pack_bf16_linear_weights) that both the bf16 GEMM and, in
+// f32 compute, the f32 GEMM read (widening as it loads), embedding rows widened to f32 only when
+// gathered. Neither makes an f32 copy of a weight.
 #pragma once
 
 #include <cstdint>
@@ -30,15 +31,11 @@ class PackedBuffer {
   size_t bytes_ = 0;  // mapped
 };
 
-// The two layouts BF16 linear weights are packed in: for the f32 GEMM, which widens them as it
-// loads them (kernels::pack_linear_bf16_values), or for the bf16 GEMM (pack_bf16_linear_weights).
-enum class Bf16Packing : uint8_t { kF32Gemm, kBf16Gemm };
-
-// A BF16 weight [out, in] packed for `packing`. Panels are packed in parallel on `pool` (null: the
+// A BF16 weight [out, in] in kernels::pack_bf16_linear_weights' layout. Panels are packed in parallel on `pool` (null: the
 // caller alone), each read with pread when the weight lies in a mapped file: the mapping's pages
 // are not touched, so they never count as this process's resident memory. InputError naming the
 // file when a read fails.
-PackedBuffer pack_bf16_weight(const WeightRef& weight, Bf16Packing packing, ThreadPool* pool);
+PackedBuffer pack_bf16_weight(const WeightRef& weight, ThreadPool* pool);
 
 // Rows `ids` of a BF16 table [vocab, hidden], widened to f32 into y[count, hidden] (ids already
 // range-checked); the same values kernels::embed gives from the table's f32 copy.

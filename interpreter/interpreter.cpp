@@ -153,12 +153,12 @@ void Interpreter::pack_bf16_linear_weights(const std::vector<ValueId>& block) {
     if (weight.kind != OpKind::kWeight || packed_bf16_.count(w)) continue;
     const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
     if (ref.dtype != DType::kBF16) continue;
-    packed_bf16_.emplace(w, pack_bf16_weight(ref, Bf16Packing::kBf16Gemm, pool_.get()));
+    packed_bf16_.emplace(w, pack_bf16_weight(ref, pool_.get()));
   }
 }
 
-// Precision f32: every BF16 weight constant a projection multiplies by, packed once as bf16 in the
-// f32 GEMM's layout (read from the file, in parallel on the pool).
+// Precision f32: every BF16 weight constant a projection multiplies by, packed once as bf16 pairs
+// for the f32 GEMM to widen (read from the file, in parallel on the pool).
 void Interpreter::pack_bf16_value_weights() {
   for_each_node(graph_, [&](ValueId id) {
     const Node& n = graph_.node(id);
@@ -167,7 +167,7 @@ void Interpreter::pack_bf16_value_weights() {
     const Node& weight = graph_.node(w);
     if (weight.kind != OpKind::kWeight || packed_bf16_values_.count(w)) return;
     const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
-    if (ref.dtype == DType::kBF16) packed_bf16_values_.emplace(w, pack_bf16_weight(ref, Bf16Packing::kF32Gemm, pool_.get()));
+    if (ref.dtype == DType::kBF16) packed_bf16_values_.emplace(w, pack_bf16_weight(ref, pool_.get()));
   });
 }
 

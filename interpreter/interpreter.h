@@ -63,7 +63,7 @@ class Interpreter {
   mutable std::map<ValueId, std::vector<float>> folded_;
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
   std::map<ValueId, PackedBuffer> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
-  std::map<ValueId, PackedBuffer> packed_bf16_values_;  // precision f32: BF16 linear weights, pack_linear_bf16_values layout
+  std::map<ValueId, PackedBuffer> packed_bf16_values_;  // precision f32: BF16 linear weights (the same layout), read by the f32 GEMM
   // Quantized linear weights kept quantized (kernels::pack_quantized_linear), run on the int8 GEMM.
   struct QuantizedLinear {
     std::vector<uint8_t> codes;

@@ -38,8 +38,9 @@ struct LinearWeights {
   const float* packed = nullptr;
   QuantizedPanels quantized = {};
   const uint16_t* bf16 = nullptr;  // pack_bf16_linear_weights layout: when set, the bf16 GEMM runs (both modes)
-  // BF16 weights in f32 compute, held at half the size: pack_linear_bf16_values' layout, read in
-  // place of `packed` (fast) and of `plain` (reference) with the same bits as their f32 values.
+  // BF16 weights in f32 compute, held at half the size: pack_bf16_linear_weights' layout, read by
+  // the f32 GEMM in place of `packed` (fast) and of `plain` (reference), widened to f32 as loaded
+  // (exact): the same bits as those values in f32.
   const uint16_t* packed_bf16_values = nullptr;
 };
 
@@ -48,10 +49,6 @@ struct LinearWeights {
 inline constexpr int64_t kLinearPanel = 32;
 inline int64_t packed_linear_floats(int64_t out, int64_t in) { return (out + kLinearPanel - 1) / kLinearPanel * kLinearPanel * in; }
 void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed);
-// BF16 weights w[out, in] (raw bits) in pack_linear_weights' layout, kept as bf16: the f32 GEMM
-// widens them as it loads them (exact), so no f32 copy is ever made. Packing rows
-// [32p, 32p + 32) alone into packed + packed_linear_floats(32p, in) gives that panel.
-void pack_linear_bf16_values(const uint16_t* w, int64_t out, int64_t in, uint16_t* packed);
 
 // Quantized panels from the quantize pass's payload (int8: u8[out, in]; int4: u8[out, in / 2],
 // low nibble = even column) and scales f32[out, in / group]; padded outputs and inputs get code 0,

@@ -105,14 +105,14 @@ TEST(KernelsIsa, Bf16ValuesInTheF32GemmGiveTheBitsOfTheirF32Values) {
     }
     std::vector<float> packed(static_cast<size_t>(kernels::packed_linear_floats(out, in)));
     kernels::pack_linear_weights(widened.data(), out, in, packed.data());
-    std::vector<uint16_t> packed_bits(packed.size());
+    std::vector<uint16_t> packed_bits(static_cast<size_t>(kernels::packed_bf16_linear_elements(out, in)));
     // Packed panel by panel (as the interpreter packs from the file) and whole alike.
     for (int64_t first = 0; first < out; first += kernels::kLinearPanel) {
-      kernels::pack_linear_bf16_values(bits.data() + first * in, std::min(kernels::kLinearPanel, out - first), in,
-                                       packed_bits.data() + kernels::packed_linear_floats(first, in));
+      kernels::pack_bf16_linear_weights(bits.data() + first * in, std::min(kernels::kLinearPanel, out - first), in,
+                                        packed_bits.data() + kernels::packed_bf16_linear_elements(first, in));
     }
-    std::vector<uint16_t> whole(packed.size());
-    kernels::pack_linear_bf16_values(bits.data(), out, in, whole.data());
+    std::vector<uint16_t> whole(packed_bits.size());
+    kernels::pack_bf16_linear_weights(bits.data(), out, in, whole.data());
     EXPECT_EQ(whole, packed_bits);
     const kernels::LinearWeights f32_weights{widened.data(), packed.data()};
     kernels::LinearWeights bf16_weights;

@@ -3,6 +3,7 @@
 // computes the same chain per output as VDPBF16PS (bf16_math.h), so the two agree bit for bit.
 // Compiled portably (std::fma is exact everywhere, a libm call where the ISA has no FMA).
 #include <algorithm>
+#include <cstring>
 
 #include "runtime/kernels/bf16_math.h"
 #include "runtime/kernels/internal.h"
@@ -45,7 +46,9 @@ void pack_bf16_linear_weights(const uint16_t* w, int64_t out, int64_t in, uint16
       const int64_t p1 = std::min(pairs, p0 + kBlock);
       for (int64_t c = 0; c < kLinearPanel; ++c) {
         const uint16_t* row = first + c < out ? w + (first + c) * in : nullptr;
-        for (int64_t k = 2 * p0; k < 2 * p1; ++k) panel[(k / 2 * kLinearPanel + c) * 2 + k % 2] = row != nullptr && k < in ? row[k] : uint16_t{0};
+        const int64_t whole = row != nullptr ? std::min(p1, in / 2) : p0;  // pairs with both weights in the row
+        for (int64_t p = p0; p < whole; ++p) std::memcpy(panel + (p * kLinearPanel + c) * 2, row + 2 * p, 2 * sizeof(uint16_t));
+        for (int64_t k = 2 * whole; k < 2 * p1; ++k) panel[(k / 2 * kLinearPanel + c) * 2 + k % 2] = row != nullptr && k < in ? row[k] : uint16_t{0};
       }
     }
   }

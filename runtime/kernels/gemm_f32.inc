@@ -10,8 +10,8 @@
 //
 // Bits: every output is the multiply-add chain over k = 0..in-1 from 0, then + bias (fused where
 // the ISA has FMA: the avx2 and avx512 paths give the same bits, the portable one rounds twice).
-// Weights are f32, or bf16 bits in the same layout (pack_linear_bf16_values) widened to f32 as
-// they are loaded: widening is exact, so both give the same bits for the same values.
+// Weights are f32, or bf16 bits in the bf16 GEMM's pair layout (pack_bf16_linear_weights) widened
+// to f32 as they are loaded: widening is exact, so both give the same bits for the same values.
 // K blocking stores the partial sum to y and reloads it (exact), threads split output columns
 // only and rows are independent, so the bits depend neither on the thread count nor on which rows
 // are computed together. Included by isa_table.inc inside one ISA path's namespace; never allocates.
@@ -30,18 +30,18 @@ using simd::kLanes;
 using simd::load;
 using simd::Vec;
 
-// kLanes consecutive weights as f32: loaded, or bf16 bits widened (exact: the bits shifted up).
-inline Vec load_weights(const float* p) { return load(p); }
-inline Vec load_weights(const uint16_t* p) {
-  using Bits16 = uint16_t __attribute__((vector_size(kLanes * sizeof(uint16_t))));
-  using Bits32 = uint32_t __attribute__((vector_size(kLanes * sizeof(uint32_t))));
-  Bits16 bits;
-  std::memcpy(&bits, p, sizeof bits);
-  const Bits32 wide = __builtin_convertvector(bits, Bits32) << 16;
+using Bits32 = uint32_t __attribute__((vector_size(kLanes * sizeof(uint32_t))));
+
+inline Vec as_floats(const Bits32& bits) {
   Vec v;
-  std::memcpy(&v, &wide, sizeof v);
+  std::memcpy(&v, &bits, sizeof v);
   return v;
 }
+
+// Elements (floats, or uint16 bf16 bits) of one panel of `in` inputs: k-major f32
+// (pack_linear_weights), or bf16 pairs (pack_bf16_linear_weights: in rounded up to even).
+inline int64_t panel_elements(const float*, int64_t in) { return in * kLinearPanel; }
+inline int64_t panel_elements(const uint16_t*, int64_t in) { return bf16_pairs(in) * 2 * kLinearPanel; }
 
 // Register tile: R rows x P panels, as many accumulators as the ISA has registers for.
 #if defined(__AVX512F__)
@@ -51,6 +51,7 @@ constexpr int kTileRows = 3, kTilePanels = 1;  // 12 of 16 ymm accumulate
 #endif
 static_assert(kGemmRowTile % kTileRows == 0, "linear_context_scratch_floats rounds rows to kGemmRowTile");
 constexpr int64_t kBlockK = 1024;
+static_assert(kBlockK % 2 == 0, "a bf16 pair never straddles two k blocks");
 
 int64_t row_tiles(int64_t rows) { return (rows + kTileRows - 1) / kTileRows; }
 
@@ -62,6 +63,48 @@ struct Gemm {
   float* y;
   const float* xp;
 };
+
+// acc[r][v] += x(r, k) * wv[v] for the tile's rows: one step of every output's chain.
+template <int R, int kVecs, bool kPackedX>
+inline void multiply_add(Vec (&acc)[R][kVecs], const float* xt, int64_t x_stride, int64_t k, const Vec (&wv)[kVecs]) {
+  for (int r = 0; r < R; ++r) {
+    const float xr = kPackedX ? xt[k * kTileRows + r] : xt[r * x_stride + k];
+    for (int v = 0; v < kVecs; ++v) acc[r][v] += xr * wv[v];
+  }
+}
+
+// The block's chains over f32 weights: step k reads kLinearPanel weights per panel.
+template <int R, int P, bool kPackedX, int kVecs>
+void block_chains(Vec (&acc)[R][kVecs], const float* xt, int64_t x_stride, const float* w, int64_t panel_stride, int64_t kc) {
+  constexpr int kPanelVecs = kLinearPanel / kLanes;
+  for (int64_t k = 0; k < kc; ++k) {
+    Vec wv[kVecs];
+    for (int p = 0; p < P; ++p) {
+      for (int v = 0; v < kPanelVecs; ++v) wv[p * kPanelVecs + v] = load(w + p * panel_stride + k * kLinearPanel + v * kLanes);
+    }
+    multiply_add<R, kVecs, kPackedX>(acc, xt, x_stride, k, wv);
+  }
+}
+
+// The same chains over bf16 pairs: one load gives kLanes outputs' weights for k and k + 1 (dword
+// = w[k] | w[k + 1] << 16), widened exactly by a shift (k) and a mask (k + 1), half the widening
+// work of loading 16-bit values. kc is even except in a last block of an odd `in`.
+template <int R, int P, bool kPackedX, int kVecs>
+void block_chains(Vec (&acc)[R][kVecs], const float* xt, int64_t x_stride, const uint16_t* w, int64_t panel_stride, int64_t kc) {
+  constexpr int kPanelVecs = kLinearPanel / kLanes;
+  for (int64_t k = 0; k < kc; k += 2) {
+    Bits32 pairs[kVecs];
+    for (int p = 0; p < P; ++p) {
+      for (int v = 0; v < kPanelVecs; ++v) std::memcpy(&pairs[p * kPanelVecs + v], w + p * panel_stride + k * kLinearPanel + v * 2 * kLanes, sizeof(Bits32));
+    }
+    Vec wv[kVecs];
+    for (int v = 0; v < kVecs; ++v) wv[v] = as_floats(pairs[v] << 16);
+    multiply_add<R, kVecs, kPackedX>(acc, xt, x_stride, k, wv);
+    if (k + 1 == kc) break;
+    for (int v = 0; v < kVecs; ++v) wv[v] = as_floats(pairs[v] & 0xffff0000u);
+    multiply_add<R, kVecs, kPackedX>(acc, xt, x_stride, k + 1, wv);
+  }
+}
 
 // y[R rows, width columns] over one k block of kc: acc starts at 0 (first) or at y's partial sums,
 // then the multiply-add chain over the block; the last block adds the bias. x: packed (xt[k *
@@ -78,16 +121,7 @@ void tile(const float* xt, int64_t x_stride, const W* w, int64_t panel_stride, i
       std::memcpy(acc[r], partial, sizeof partial);
     }
   }
-  for (int64_t k = 0; k < kc; ++k) {
-    Vec wv[kVecs];
-    for (int p = 0; p < P; ++p) {
-      for (int v = 0; v < kLinearPanel / kLanes; ++v) wv[p * (kLinearPanel / kLanes) + v] = load_weights(w + p * panel_stride + k * kLinearPanel + v * kLanes);
-    }
-    for (int r = 0; r < R; ++r) {
-      const float xr = kPackedX ? xt[k * kTileRows + r] : xt[r * x_stride + k];
-      for (int v = 0; v < kVecs; ++v) acc[r][v] += xr * wv[v];
-    }
-  }
+  block_chains<R, P, kPackedX>(acc, xt, x_stride, w, panel_stride, kc);
   for (int r = 0; r < R; ++r) {
     float sums[P * kLinearPanel];
     std::memcpy(sums, acc[r], sizeof sums);
@@ -120,8 +154,8 @@ void any_tile(int panels, int rows, const float* xt, int64_t x_stride, const W* 
 template <class W>
 void column_tile(const Gemm& g, int64_t ct, const W* packed) {
   const gemm::ColumnTile c = gemm::column_tile_at(ct, kTilePanels, g.out);
-  const W* w = packed + c.panel * g.in * kLinearPanel;
-  const int64_t panel_stride = g.in * kLinearPanel;
+  const int64_t panel_stride = panel_elements(packed, g.in);
+  const W* w = packed + c.panel * panel_stride;
   const float* bias = g.bias != nullptr ? g.bias + c.col : nullptr;
   const int64_t tiles = row_tiles(g.rows);
   gemm::for_each_block(g.in, kBlockK, tiles, [&](int64_t pc, int64_t kc, bool first, bool last, int64_t t) {

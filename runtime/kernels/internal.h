@@ -9,7 +9,7 @@ namespace loopvla::kernels {
 
 namespace reference {
 void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t out, const float* bias, float* y);
-// linear over pack_linear_bf16_values' layout (the weights widened to f32): the same bits as
+// linear over pack_bf16_linear_weights' layout (the weights widened to f32): the same bits as
 // linear over those values row-major.
 void linear_packed_bf16_values(const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out, const float* bias, float* y);
 void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
@@ -29,7 +29,7 @@ struct IsaKernels {
   void (*linear_packed)(const float* x, int64_t rows, int64_t in, const float* packed, int64_t out, const float* bias, float* y);
   void (*linear_packed_threaded)(const ExecContext& c, const float* x, int64_t rows, int64_t in, const float* packed, int64_t out,
                                  const float* bias, float* y);
-  // The same GEMM over bf16 bits in pack_linear_weights' layout (pack_linear_bf16_values), widened as loaded.
+  // The same GEMM over bf16 bits in the bf16 GEMM's layout (pack_bf16_linear_weights), widened as loaded.
   void (*linear_packed_bf16_values)(const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out, const float* bias, float* y);
   void (*linear_packed_bf16_values_threaded)(const ExecContext& c, const float* x, int64_t rows, int64_t in, const uint16_t* packed,
                                              int64_t out, const float* bias, float* y);

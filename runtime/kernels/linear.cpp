@@ -17,27 +17,6 @@ void pack_linear_weights(const float* w, int64_t out, int64_t in, float* packed)
   }
 }
 
-// Transposed in blocks of kBlock inputs: each row's run of the block is read sequentially while
-// the block's kBlock x kLinearPanel outputs (4 KiB) stay in L1 (the plain k-major loop reads 32
-// rows at once and was a third of a 2B `verify`).
-void pack_linear_bf16_values(const uint16_t* w, int64_t out, int64_t in, uint16_t* packed) {
-  constexpr int64_t kBlock = 64;
-  for (int64_t first = 0; first < out; first += kLinearPanel) {
-    uint16_t* panel = packed + first * in;
-    const int64_t rows = std::min(kLinearPanel, out - first);
-    for (int64_t k0 = 0; k0 < in; k0 += kBlock) {
-      const int64_t k1 = std::min(in, k0 + kBlock);
-      for (int64_t c = 0; c < rows; ++c) {
-        const uint16_t* row = w + (first + c) * in;
-        for (int64_t k = k0; k < k1; ++k) panel[k * kLinearPanel + c] = row[k];
-      }
-      for (int64_t c = rows; c < kLinearPanel; ++c) {
-        for (int64_t k = k0; k < k1; ++k) panel[k * kLinearPanel + c] = 0;  // the padded outputs
-      }
-    }
-  }
-}
-
 namespace {
 
 // The signed code of weight (o, k) in the quantize pass's payload (int8: a byte; int4: a nibble).

@@ -21,9 +21,12 @@ void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t ou
 void linear_packed_bf16_values(const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out, const float* bias, float* y) {
   for (int64_t r = 0; r < rows; ++r) {
     for (int64_t o = 0; o < out; ++o) {
-      const uint16_t* column = packed + (o / kLinearPanel) * kLinearPanel * in + o % kLinearPanel;  // w[o, k] at column[k * kLinearPanel]
+      // w[o, k] at column[k / 2 * 2 * kLinearPanel + k % 2] (pack_bf16_linear_weights' pairs)
+      const uint16_t* column = packed + (o / kLinearPanel) * bf16_pairs(in) * 2 * kLinearPanel + o % kLinearPanel * 2;
       double sum = bias ? bias[o] : 0.0;
-      for (int64_t i = 0; i < in; ++i) sum += static_cast<double>(x[r * in + i]) * bf16::from_bits(uint32_t{column[i * kLinearPanel]} << 16);  // widened: exact
+      for (int64_t i = 0; i < in; ++i) {
+        sum += static_cast<double>(x[r * in + i]) * bf16::from_bits(uint32_t{column[i / 2 * 2 * kLinearPanel + i % 2]} << 16);  // widened: exact
+      }
       y[r * out + o] = static_cast<float>(sum);
     }
   }
