@@ -44,6 +44,7 @@ struct QueryBlock {
   float* scores;
   int64_t stride;
   int64_t keys[kQueryRows];
+  int64_t block_keys;  // the longest of them
   int rows;
 };
 
@@ -119,18 +120,17 @@ void apply_mask(const AttentionMask& mask, int64_t t, int64_t kv_len, float scal
 
 // out_r[c] = inv_total_r * sum over keys j of p_r[j] v[j, c] for the block's R rows and the value
 // columns [c0, c0 + V * kLanes): each output the chain of fused multiply-adds over j in order from
-// 0, keys with p = 0 (masked) skipped, then one multiply.
+// 0 to the block's longest prefix (p = 0 for masked keys and past a row's own prefix: softmax_row
+// wrote those zeros, as PyTorch's P V adds them), then one multiply. No test or select per p:
+// each is one broadcast load (with them, five instructions: at head_dim 64 the FMAs' equal).
 template <int R, int V>
 void value_tile(const QueryBlock& b, const float* v, int64_t v_stride, int64_t c0, const float* inv_total, float* const* out) {
-  int64_t keys = 0;
-  for (int r = 0; r < R; ++r) keys = std::max(keys, b.keys[r]);
   Vec acc[R][V] = {};
-  for (int64_t j = 0; j < keys; ++j) {
+  for (int64_t j = 0; j < b.block_keys; ++j) {
     Vec values[V];
     for (int i = 0; i < V; ++i) values[i] = load(v + j * v_stride + c0 + i * kLanes);
     for (int r = 0; r < R; ++r) {
-      const float p = j < b.keys[r] ? b.scores[r * b.stride + j] : 0.0f;
-      if (p == 0.0f) continue;
+      const float p = b.scores[r * b.stride + j];
       for (int i = 0; i < V; ++i) acc[r][i] += p * values[i];
     }
   }
@@ -167,8 +167,7 @@ void weighted_values(const QueryBlock& b, const float* v, int64_t v_stride, int6
     for (int r = 0; r < b.rows; ++r) {
       const float* p = b.scores + r * b.stride;
       std::fill(out[r], out[r] + v_dim, 0.0f);
-      for (int64_t j = 0; j < b.keys[r]; ++j) {
-        if (p[j] == 0.0f) continue;
+      for (int64_t j = 0; j < b.block_keys; ++j) {
         for (int64_t d = 0; d < v_dim; ++d) out[r][d] = madd(p[j], v[j * v_stride + d], out[r][d]);
       }
       for (int64_t d = 0; d < v_dim; ++d) out[r][d] *= inv_total[r];
@@ -222,12 +221,19 @@ float softmax_row(const AttentionMask& mask, int64_t t, int64_t keys, float scal
   return 1.0f / sum_of(scores, keys);
 }
 
-// kv head kvh's keys transposed into kt[d, j] ([head_dim][padded keys], the padding zero).
+// kv head kvh's keys transposed into kt[d, j] ([head_dim][padded keys], the padding zero), 16 keys
+// at a time: each d's 16 keys fill one cache line of kt while the 16 key rows stay in L1 (key by
+// key, every element went to another line of kt, which at head_dim 64 and 256 keys outgrows L1:
+// a quarter of the vision tower's attention).
 void transpose_keys(const float* k, int64_t kv_len, int64_t kv_heads, int64_t kvh, int64_t head_dim, float* kt) {
-  const int64_t padded = attention_padded_keys(kv_len);
-  for (int64_t j = 0; j < kv_len; ++j) {
-    const float* kj = k + (j * kv_heads + kvh) * head_dim;
-    for (int64_t d = 0; d < head_dim; ++d) kt[d * padded + j] = kj[d];
+  constexpr int64_t kKeys = 16;
+  const int64_t padded = attention_padded_keys(kv_len), k_stride = kv_heads * head_dim;
+  for (int64_t j0 = 0; j0 < kv_len; j0 += kKeys) {
+    const int64_t n = std::min(kKeys, kv_len - j0);
+    const float* kj = k + j0 * k_stride + kvh * head_dim;
+    for (int64_t d = 0; d < head_dim; ++d) {
+      for (int64_t j = 0; j < n; ++j) kt[d * padded + j0 + j] = kj[j * k_stride + d];
+    }
   }
   for (int64_t d = 0; d < head_dim; ++d) std::fill(kt + d * padded + kv_len, kt + (d + 1) * padded, 0.0f);
 }
@@ -255,15 +261,18 @@ void attention_heads(const float* q, const float* k, const float* v, int64_t q_l
       b.rows = static_cast<int>(std::min<int64_t>(kQueryRows, q_len - t0));
       float* rows_out[kQueryRows];
       float inv_total[kQueryRows];
-      int64_t block_keys = 0;
       for (int r = 0; r < b.rows; ++r) {
         b.q[r] = q + ((t0 + r) * q_heads + h) * head_dim;
         b.keys[r] = visible_prefix(mask, bounds, t0 + r, kv_len);
-        block_keys = std::max(block_keys, b.keys[r]);
+        b.block_keys = std::max(b.block_keys, b.keys[r]);
         rows_out[r] = out + ((t0 + r) * q_heads + h) * v_dim;
       }
-      for (int64_t j0 = 0; j0 < block_keys; j0 += kKeyTile) score_tile_rows(b, kt, head_dim, j0);
-      for (int r = 0; r < b.rows; ++r) inv_total[r] = softmax_row(mask, t0 + r, b.keys[r], scale, b.scores + r * padded);
+      for (int64_t j0 = 0; j0 < b.block_keys; j0 += kKeyTile) score_tile_rows(b, kt, head_dim, j0);
+      for (int r = 0; r < b.rows; ++r) {
+        float* row = b.scores + r * padded;
+        inv_total[r] = softmax_row(mask, t0 + r, b.keys[r], scale, row);
+        std::fill(row + b.keys[r], row + b.block_keys, 0.0f);  // past the row's prefix: p = 0
+      }
       weighted_values(b, v + kvh * v_dim, kv_heads * v_dim, v_dim, inv_total, rows_out);
     }
   }
