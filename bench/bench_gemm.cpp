@@ -1,5 +1,5 @@
 // GEMM throughput of the runtime's linear kernels on the decoder's projections at a 256-token
-// control step (Qwen3-VL-2B shapes, and the `small` synth model's), on every ISA path this CPU
+// control step (Qwen3-VL-2B shapes, its vision tower's, and the `small` synth model's), on every ISA path this CPU
 // supports (kernels::set_isa), all measured in the same run so only ratios count (the machine is
 // shared: DESIGN.md §7):
 //   f32   the blocked f32 GEMM (packed f32 weights)
@@ -30,14 +30,19 @@ namespace {
 
 using namespace loopvla;
 
+// kDecoder: the 2B decoder layer's four GEMMs (--layer times them); kVision: the 2B vision
+// tower's (hidden 1024, MLP 4096), whose M is its patch count (512 for two 256x256 views).
+enum class Group { kSmall, kDecoder, kVision };
 struct Shape {
   const char* name;
   int64_t in, out;
-  bool small;
+  Group group;
 };
 constexpr Shape kShapes[] = {
-    {"small.mlp_up", 256, 1536, true}, {"small.down", 768, 256, true}, {"2b.qkv", 2048, 4096, false},
-    {"2b.o", 2048, 2048, false},       {"2b.gate_up", 2048, 12288, false}, {"2b.down", 6144, 2048, false},
+    {"small.mlp_up", 256, 1536, Group::kSmall},   {"small.down", 768, 256, Group::kSmall},    {"2b.qkv", 2048, 4096, Group::kDecoder},
+    {"2b.o", 2048, 2048, Group::kDecoder},        {"2b.gate_up", 2048, 12288, Group::kDecoder}, {"2b.down", 6144, 2048, Group::kDecoder},
+    {"vit.qkv", 1024, 3072, Group::kVision},      {"vit.o", 1024, 1024, Group::kVision},      {"vit.fc1", 1024, 4096, Group::kVision},
+    {"vit.fc2", 4096, 1024, Group::kVision},
 };
 
 std::vector<float> random_values(int64_t n, uint64_t seed) {
@@ -113,7 +118,7 @@ void bench_layer_gemms(int64_t rows, const std::string& only, const kernels::Exe
   std::vector<std::unique_ptr<Operands>> gemms;
   std::vector<const Shape*> shapes;
   for (const Shape& s : kShapes) {
-    if (s.small) continue;
+    if (s.group != Group::kDecoder) continue;
     gemms.push_back(std::make_unique<Operands>(s, rows));
     shapes.push_back(&s);
   }
@@ -193,7 +198,7 @@ int main(int argc, char** argv) {
         std::printf("  M = %-9lld %7s %7s %7s %7s | %7s %7s %7s\n", static_cast<long long>(rows), "f32", "bf16", "int8", "int4g32", "i8/bf16",
                     "i8/f32", "bf16/f32");
         for (const Shape& s : kShapes) {
-          if (!quick || s.small) bench_shape(s, rows, context, repeats);
+          if (!quick || s.group == Group::kSmall) bench_shape(s, rows, context, repeats);
         }
       }
     }

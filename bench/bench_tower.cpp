@@ -24,7 +24,9 @@ namespace {
 using namespace loopvla;
 
 double median_seconds(Graph graph, std::map<std::string, HostTensor> inputs, int runs, int threads, bool bf16) {
-  if (bf16) PassManager({"cast_bf16"}).run(graph, PassOptions{});
+  std::vector<std::string> passes = default_optimization_passes();  // what `optimize` runs
+  if (bf16) passes.push_back("cast_bf16");
+  PassManager(passes).run(graph, PassOptions{});
   complete_inputs(graph, inputs);
   const Interpreter interpreter(graph, threads);
   RunOptions options;

@@ -106,6 +106,20 @@ const float* Interpreter::constant_floats(ValueId id) const {
   return nullptr;
 }
 
+const Interpreter::RopeTables& Interpreter::vision_rope_tables(ValueId id) const {
+  const Node& n = graph_.node(id);
+  const int64_t patches = n.type.dims[0], head_dim = n.type.dims[2];
+  const std::vector<int64_t>& grids = attr_ints(n, "grids");
+  std::string key = std::to_string(head_dim) + " " + std::to_string(attr_int(n, "merge")) + " " + std::to_string(attr_float(n, "theta"));
+  for (int64_t v : grids) key += " " + std::to_string(v);
+  auto it = vision_rope_tables_.find(key);
+  if (it != vision_rope_tables_.end()) return it->second;
+  const size_t count = static_cast<size_t>(patches * head_dim / 2);
+  RopeTables t{std::vector<float>(count), std::vector<float>(count)};
+  kernels::vision_rope_tables(head_dim, grids, attr_int(n, "merge"), attr_float(n, "theta"), t.cos.data(), t.sin.data());
+  return vision_rope_tables_.emplace(key, std::move(t)).first->second;
+}
+
 // Every constant that a linear or fused projection multiplies by, in the fast path's layout.
 void Interpreter::pack_linear_weights() {
   for_each_node(graph_, [&](ValueId id) {
@@ -322,7 +336,7 @@ class Execution {
       const ValueId id = nodes[i];
       const Node& n = g_.node(id);
       if (n.kind == OpKind::kYield) return;  // the caller reads the yielded values
-      execute(id);
+      if (!reshape_dying_value(id, schedule[i])) execute(id);
       if (options_.capture.count(id)) {
         const HostTensor& t = value(id);
         captured_[id].insert(captured_[id].end(), t.f32.begin(), t.f32.end());
@@ -334,6 +348,23 @@ class Execution {
       }
       for (ValueId dead : schedule[i]) release(dead);
     }
+  }
+
+  // A reshape whose operand, a value computed in this block, dies at it takes over the operand's
+  // storage instead of copying it (the tower reshapes every q, k, v and attention output).
+  bool reshape_dying_value(ValueId id, const std::vector<ValueId>& dying) {
+    const Node& n = g_.node(id);
+    if (n.kind != OpKind::kReshape) return false;
+    const ValueId x = n.operands[0];
+    const OpKind source = g_.node(x).kind;
+    if (source == OpKind::kInput || source == OpKind::kWeight || source == OpKind::kBlockArg || in_.constant_floats(x) != nullptr) return false;
+    if (std::find(dying.begin(), dying.end(), x) == dying.end()) return false;
+    HostTensor& y = values_[static_cast<size_t>(id)];
+    in_.buffers_.give(std::move(y.f32));
+    y = std::move(values_[static_cast<size_t>(x)]);
+    values_[static_cast<size_t>(x)] = HostTensor{};
+    y.shape = concrete(n.type);
+    return true;
   }
 
   void execute(ValueId id) {
@@ -430,7 +461,8 @@ class Execution {
           kernels::vision_rope_apply(floats(n.operands[0]), y.shape[0], y.shape[1], y.shape[2], floats(n.operands[1]), floats(n.operands[2]), y.f32.data());
           return;
         }
-        kernels::vision_rope(floats(n.operands[0]), y.shape[1], y.shape[2], attr_ints(n, "grids"), attr_int(n, "merge"), attr_float(n, "theta"), y.f32.data());
+        const Interpreter::RopeTables& tables = in_.vision_rope_tables(id);
+        kernels::vision_rope_apply(floats(n.operands[0]), y.shape[0], y.shape[1], y.shape[2], tables.cos.data(), tables.sin.data(), y.f32.data());
         return;
       }
       case OpKind::kSegmentAttention: return run_segment_attention(id);

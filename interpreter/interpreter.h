@@ -30,9 +30,9 @@ class Interpreter {
  public:
   // Weights are converted to f32 once here (F32 weights that are aligned are used in place),
   // except BF16 ones that only linears and embeddings read, which are never expanded: linears'
-  // are packed once, as bf16 bits, in the bf16 GEMM's layout when the graph's `precision`
-  // attribute is "bf16", else in the f32 GEMM's layout, which widens them as it loads them (the
-  // same f32 math, bit for bit, at half the memory); embedding rows are widened when gathered.
+  // are packed once, as bf16 bits in the bf16 GEMM's pair layout, which the bf16 GEMM reads when
+  // the graph's `precision` attribute is "bf16" and the f32 GEMM widens as it loads them otherwise
+  // (the same f32 math, bit for bit, at half the memory); embedding rows are widened when gathered.
   // Packing reads the file with pread, so the mapping's pages are not made resident by it. The
   // kernels run on a pool of `threads` threads made here (0: the online cores); outputs do not
   // depend on the count.
@@ -61,6 +61,14 @@ class Interpreter {
   std::map<std::string, Weight> weights_;
   // Dequantized weights, computed when first read as floats (runs hold pool_lock_, one at a time).
   mutable std::map<ValueId, std::vector<float>> folded_;
+  // vision_rope's cos and sin tables (fixed by its attributes: grids, merge, theta, head_dim),
+  // computed when first needed and shared by every block's q and k (per call, computing them
+  // cost more than the rotation).
+  struct RopeTables {
+    std::vector<float> cos, sin;
+  };
+  mutable std::map<std::string, RopeTables> vision_rope_tables_;
+  const RopeTables& vision_rope_tables(ValueId id) const;
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
   std::map<ValueId, PackedBuffer> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
   std::map<ValueId, PackedBuffer> packed_bf16_values_;  // precision f32: BF16 linear weights (the same layout), read by the f32 GEMM

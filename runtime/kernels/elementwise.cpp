@@ -10,19 +10,25 @@ namespace loopvla::kernels {
 
 namespace {
 
-// sum of x[i]^2 in double: eight interleaved partial sums (i mod 8), then combined pairwise in a
-// fixed order. The squares are exact in double (24-bit by 24-bit mantissas) and the order is the
-// code's, so every ISA and compiler gives the same bits; the eight chains vectorize, where one
-// sequential chain waited on each add's latency (a third of a 2B layer's non-GEMM time).
-double sum_of_squares(const float* x, int64_t n) {
+// sum of term(x[i]) in double: eight interleaved partial sums (i mod 8), then combined pairwise in
+// a fixed order. The order is the code's, so every ISA and compiler gives the same bits; the eight
+// chains vectorize, where one sequential chain waited on each add's latency (a third of a 2B
+// layer's non-GEMM time in RMSNorm; LayerNorm's two sums, mean and variance, likewise).
+template <class Term>
+double sum_of(const float* x, int64_t n, Term term) {
   constexpr int kLanes = 8;
   double lanes[kLanes] = {};
   int64_t i = 0;
   for (; i + kLanes <= n; i += kLanes) {
-    for (int l = 0; l < kLanes; ++l) lanes[l] += static_cast<double>(x[i + l]) * x[i + l];
+    for (int l = 0; l < kLanes; ++l) lanes[l] += term(x[i + l]);
   }
-  for (int l = 0; i < n; ++i, ++l) lanes[l] += static_cast<double>(x[i]) * x[i];
+  for (int l = 0; i < n; ++i, ++l) lanes[l] += term(x[i]);
   return ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]));
+}
+
+// The squares are exact in double (24-bit by 24-bit mantissas).
+double sum_of_squares(const float* x, int64_t n) {
+  return sum_of(x, n, [](float v) { return static_cast<double>(v) * v; });
 }
 
 }  // namespace
@@ -47,14 +53,12 @@ void add_rms_norm(const float* a, const float* b, int64_t rows, int64_t dim, con
 void layer_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, const float* beta, double eps, float* y) {
   for (int64_t r = 0; r < rows; ++r) {
     const float* xr = x + r * dim;
-    double mean = 0;
-    for (int64_t i = 0; i < dim; ++i) mean += xr[i];
-    mean /= static_cast<double>(dim);
-    double var = 0;
-    for (int64_t i = 0; i < dim; ++i) var += (xr[i] - mean) * (xr[i] - mean);
-    const double inv = 1.0 / std::sqrt(var / static_cast<double>(dim) + eps);
+    const double mean = sum_of(xr, dim, [](float v) { return static_cast<double>(v); }) / static_cast<double>(dim);
+    const double var = sum_of(xr, dim, [mean](float v) { return (v - mean) * (v - mean); }) / static_cast<double>(dim);
+    // The normalization in float (the statistics in double): one vectorizable pass.
+    const float mean_f = static_cast<float>(mean), inv = static_cast<float>(1.0 / std::sqrt(var + eps));
     float* yr = y + r * dim;
-    for (int64_t i = 0; i < dim; ++i) yr[i] = static_cast<float>((xr[i] - mean) * inv) * gamma[i] + beta[i];
+    for (int64_t i = 0; i < dim; ++i) yr[i] = (xr[i] - mean_f) * inv * gamma[i] + beta[i];
   }
 }
 
