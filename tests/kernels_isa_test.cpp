@@ -214,6 +214,14 @@ TEST(KernelsIsa, GeluTanhIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
       [](double v) { return 8.0 + 4.0 * std::fabs(1.5957691216057308 * (v + 0.044715 * v * v * v)); }, "gelu_tanh");
 }
 
+// gelu (erf form) through erfc's fit: its 1.2e-7 fractional error (2 ulps), the exponential's few,
+// and for negative x the rounding of z = -x / sqrt 2 (and, without FMA, of z^2) in the exponent
+// -z^2, which e^(-z^2) turns into up to z^2 ulps of the tiny result: within 16 + x^2 ulps.
+TEST(KernelsIsa, GeluIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
+  expect_activation_on_every_path(kernels::gelu, kernels::reference::gelu, random_values(4099, 11, 12.0f), [](double v) { return 16.0 + v * v; },
+                                  "gelu");
+}
+
 TEST(KernelsIsa, Bf16GemmIsTheSameBitsOnEveryPath) {
   const RestoreIsa restore;
   const int64_t rows = 19, in = 301, out = 70;

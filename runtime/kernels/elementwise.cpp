@@ -96,11 +96,13 @@ void gelu_tanh(const float* x, float* y, int64_t n) {
   }
 }
 
+void gelu(const float* x, float* y, int64_t n) {
+  for (int64_t i = 0; i < n; ++i) y[i] = static_cast<float>(0.5 * x[i] * std::erfc(-static_cast<double>(x[i]) / std::sqrt(2.0)));
+}
+
 }  // namespace reference
 
-void gelu(const float* x, float* y, int64_t n) {
-  for (int64_t i = 0; i < n; ++i) y[i] = 0.5f * x[i] * (1.0f + std::erf(x[i] * 0.70710678118654752f));
-}
+void gelu(const float* x, float* y, int64_t n) { fast_kernels().gelu(x, y, n); }
 
 void gelu_tanh(const float* x, float* y, int64_t n) { fast_kernels().gelu_tanh(x, y, n); }
 

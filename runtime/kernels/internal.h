@@ -14,10 +14,11 @@ void linear(const float* x, int64_t rows, int64_t in, const float* w, int64_t ou
 void linear_packed_bf16_values(const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out, const float* bias, float* y);
 void attention(const float* q, const float* k, const float* v, int64_t q_len, int64_t kv_len, int64_t q_heads,
                int64_t kv_heads, int64_t head_dim, int64_t v_dim, float scale, const AttentionMask& mask, float* out);
-// x / (1 + e^-x) and 0.5 x (1 + tanh(sqrt(2 / pi) (x + 0.044715 x^3))) in double precision,
-// rounded once (the oracles of the fast paths' silu and gelu_tanh).
+// x / (1 + e^-x), 0.5 x (1 + tanh(sqrt(2 / pi) (x + 0.044715 x^3))) and 0.5 x erfc(-x / sqrt 2)
+// in double precision, rounded once (the oracles of the fast paths' silu, gelu_tanh and gelu).
 void silu(const float* x, float* y, int64_t n);
 void gelu_tanh(const float* x, float* y, int64_t n);
+void gelu(const float* x, float* y, int64_t n);
 // Output columns [col_begin, col_end) of the bf16 GEMM (kernels.h), portable, one element at a time.
 void linear_bf16(const float* x, int64_t rows, int64_t in, const uint16_t* packed, int64_t out, const float* bias, float* y, int64_t col_begin,
                  int64_t col_end);
@@ -47,6 +48,7 @@ struct IsaKernels {
   void (*quantize_activation_row)(const float* x, int64_t in, uint8_t* q, float* scale, int32_t* zero);
   void (*silu)(const float* x, float* y, int64_t n);
   void (*gelu_tanh)(const float* x, float* y, int64_t n);
+  void (*gelu)(const float* x, float* y, int64_t n);
 };
 
 // The table of the active path (active_isa()).

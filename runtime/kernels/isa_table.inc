@@ -23,6 +23,7 @@ const IsaKernels kTable = {
     int8_gemm::quantize_row,
     activation_fast::silu,
     activation_fast::gelu_tanh,
+    activation_fast::gelu,
 };
 
 }  // namespace loopvla::kernels::LOOPVLA_ISA_NAMESPACE
