@@ -23,6 +23,7 @@ Command add_optimize(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({"f32", "bf16"}));
   sub->add_option("--calibration", args->options.calibration, "int8 or int4: calibration inputs (safetensors: input_ids [samples, S]); codes and scales minimize each layer's output error");
+  sub->add_flag("--quantize-tower", args->options.quantize.tower, "with --quantize: also the vision tower's linears (patch embedding, blocks, mergers)");
   sub->add_option("--keep-f32", args->options.quantize.keep_f32, "keep weights whose names contain PATTERN in float");
   sub->add_option("--print-after", args->print_after, "dump the graph after a pass (or 'all')");
   sub->add_flag("--time-passes", args->time_passes, "report each pass's time");

@@ -51,7 +51,8 @@ void fold_vision_constants(Graph& graph);
 void eliminate_common_subexpressions(Graph& graph);
 
 // Weight-only quantization of the decoder layers' linear weights (model.layers.*), embeddings and
-// heads kept in float unless their names match `include`. int8: symmetric per output channel;
+// heads kept in float unless their names match `include`; with `tower`, also the Qwen3-VL vision
+// tower's (model.visual.*: patch embedding, blocks, mergers). int8: symmetric per output channel;
 // int4: symmetric per group of `group` inputs. Weights matching `keep_f32` stay float.
 // Activations a quantized linear multiplies its weight by, gathered on a calibration set: rows of
 // the linear's input, [samples, in] row-major.
@@ -65,6 +66,7 @@ struct QuantizeOptions {
   int64_t group = 32;
   std::string keep_f32;          // substring; empty keeps nothing extra
   std::string include = "model.layers.";
+  bool tower = false;  // optimize --quantize-tower
   // Weights (by name) with activations are calibrated (passes/calibrate.h), the rest rounded to
   // nearest.
   const std::map<std::string, Activations>* calibration = nullptr;

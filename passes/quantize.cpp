@@ -19,6 +19,8 @@
 namespace loopvla {
 namespace {
 
+constexpr const char* kTowerWeights = "model.visual.";  // the vision tower's weights (QuantizeOptions::tower)
+
 // Returns the dequantize node standing in for weight node `w`.
 ValueId quantize_one(Graph& g, ValueId w, const QuantizeOptions& o) {
   const std::string name = attr_string(g.node(w), "name");
@@ -69,7 +71,8 @@ std::vector<ValueId> quantizable_linears(Graph& g, const QuantizeOptions& o) {
     const int weight_operand = op_info(n.kind).weight_operand;
     if (weight_operand < 0) return;
     const std::string name = attr_string(g.node(n.operands[static_cast<size_t>(weight_operand)]), "name");
-    const bool selected = name.find(o.include) != std::string::npos || (name.find(".fused_weight") != std::string::npos && n.name.rfind("layers.", 0) == 0);
+    const bool selected = name.find(o.include) != std::string::npos || (name.find(".fused_weight") != std::string::npos && n.name.rfind("layers.", 0) == 0) ||
+                          (o.tower && name.rfind(kTowerWeights, 0) == 0);
     if (selected && (o.keep_f32.empty() || name.find(o.keep_f32) == std::string::npos)) linears.push_back(id);
   });
   return linears;
@@ -77,6 +80,9 @@ std::vector<ValueId> quantizable_linears(Graph& g, const QuantizeOptions& o) {
 
 void quantize_weights(Graph& g, const QuantizeOptions& o) {
   if (o.format == "none") return;
+  if (o.tower && std::none_of(g.weights().begin(), g.weights().end(), [](const auto& w) { return w.first.rfind(kTowerWeights, 0) == 0; })) {
+    throw InputError("--quantize-tower: the model has no vision tower (no " + std::string(kTowerWeights) + "* weights; convert with --image-grid)");
+  }
   if (o.format != "int8" && o.format != "int4") throw InputError("--quantize '" + o.format + "' is not none, int8 or int4:gG");
   if (o.format == "int4" && o.group != 32 && o.group != 64 && o.group != 128) throw InputError("int4 group size must be 32, 64 or 128");
   // Collect first: quantizing inserts nodes into the blocks being walked.

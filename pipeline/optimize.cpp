@@ -44,6 +44,7 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
                                    : o.passes == "none"  ? std::vector<std::string>{}
                                                          : expand_pass_list(o.passes);
   if (o.precision != "f32" && o.precision != "bf16") throw InputError("--precision '" + o.precision + "' is not f32 or bf16");
+  if (o.quantize.tower && o.quantize.format == "none") throw InputError("--quantize-tower needs --quantize int8 or int4:gG");
   if (o.precision == "bf16") names.push_back("cast_bf16");
   PassManager pipeline(names);
   const auto& all = pipeline_passes("optimize");
@@ -59,7 +60,7 @@ nlohmann::json optimize_model(const std::string& in_path, const std::string& out
   const MemoryPlan& plan = context.plan;
   if (o.pass_options.log) *o.pass_options.log << describe_memory_plan(plan) << "\n";
   names.push_back((o.quantize.format == "int4" ? "quantize:int4:g" + std::to_string(o.quantize.group) : "quantize:" + o.quantize.format) +
-                  (o.calibration.empty() ? "" : ":calibrated"));
+                  (o.quantize.tower ? ":tower" : "") + (o.calibration.empty() ? "" : ":calibrated"));
   config["optimize"] = {
       {"passes", names},
       {"source", in_path},

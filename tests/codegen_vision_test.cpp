@@ -4,10 +4,15 @@
 // atol 0, 1 and 2 threads), a step allocates nothing, and wrong frames or flags are named errors.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
+#include "runtime/io/safetensors.h"
 #include "runtime/io/safetensors_writer.h"
 #include "runtime/io/tensor_io.h"
 #include "test_util.h"
@@ -76,6 +81,42 @@ TEST(CodegenVision, CameraFramesAreBitIdenticalToTheInterpreter) {
   for (float v : out.at("image_embeds").f32) energy += static_cast<double>(v) * v;
   EXPECT_GT(energy, 1e-3);
   EXPECT_EQ(out.at("deepstack_embeds").shape[1], 8);
+}
+
+// --quantize-tower: the tower's linears are int8 too (the file holds their codes, not the floats);
+// the generated runtime is bit-identical to the interpreter on them, and against the float model
+// the image embeddings and every iteration's actions stay within the int8 budget (cosine >= 0.995).
+TEST(CodegenVision, Int8TowerIsBitIdenticalToTheInterpreterAndWithinTheInt8Budget) {
+  const SafetensorsFile file(work("vision-int8.safetensors"));
+  for (const char* name : {"model.visual.blocks.0.attn.qkv.weight", "model.visual.blocks.0.mlp.linear_fc2.weight", "model.visual.merger.linear_fc1.weight",
+                           "model.visual.patch_embed.proj.weight"}) {
+    EXPECT_NE(file.find(std::string(name) + ".q8"), nullptr) << name;
+    EXPECT_EQ(file.find(name), nullptr) << name;
+  }
+  test::ScratchDir dir;
+  const std::string inputs = dir.file("frames.safetensors"), json = dir.file("report.json");
+  write_frame_inputs(inputs, 2, 12, 20);
+  const auto same = run_cli("verify " + work("vision-int8.safetensors") + " " + work("vision-int8-rt") + " --inputs " + inputs + " --atol 0 --rtol 0 --recipe optimal");
+  EXPECT_EQ(same.exit_code, 0) << same.output;
+  const auto budget = run_cli("verify " + work("vision-loop.safetensors") + " " + work("vision-int8.safetensors") + " --inputs " + inputs +
+                              " --assets " + work("vision-hf") + " --recipe optimal --json " + json);
+  std::ifstream in(json);
+  ASSERT_TRUE(in.good()) << budget.output;
+  const auto report = nlohmann::json::parse(in);
+  int actions = 0;
+  double lowest = 1.0, embeds = -1.0;
+  for (const auto& c : report.at("iterations")) {
+    if (c.at("name").get<std::string>().rfind("actions", 0) != 0) continue;
+    EXPECT_GE(c.at("cosine").get<double>(), 0.995) << c.dump();
+    lowest = std::min(lowest, c.at("cosine").get<double>());
+    ++actions;
+  }
+  EXPECT_EQ(actions, 4);
+  for (const auto& c : report.at("outputs")) {
+    if (c.at("name") == "image_embeds") embeds = c.at("cosine").get<double>();
+  }
+  EXPECT_GE(embeds, 0.995) << report.dump();
+  std::printf("int8 tower: image_embeds cosine %.6f, lowest action cosine %.6f\n", embeds, lowest);
 }
 
 TEST(CodegenVision, VerifyWithoutAnImageProcessorIsANamedError) {

@@ -130,6 +130,12 @@ TEST(Optimize, BadFlagsAreErrors) {
   EXPECT_EQ(test::run_cli(base + " --quantize int3").exit_code, 2);
   EXPECT_EQ(test::run_cli(base + " --passes fuse_everything").exit_code, 2);
   EXPECT_EQ(test::run_cli("optimize " + test::data_path("hf-tiny/qwen2/model.safetensors") + " -o " + models().dir.file("x.safetensors")).exit_code, 2);
+  const auto tower_alone = test::run_cli(base + " --quantize-tower");
+  EXPECT_EQ(tower_alone.exit_code, 2);
+  EXPECT_NE(tower_alone.output.find("--quantize-tower needs --quantize int8 or int4:gG"), std::string::npos) << tower_alone.output;
+  const auto no_tower = test::run_cli(base + " --quantize int8 --quantize-tower");
+  EXPECT_EQ(no_tower.exit_code, 2);
+  EXPECT_NE(no_tower.output.find("--quantize-tower: the model has no vision tower"), std::string::npos) << no_tower.output;
   EXPECT_FALSE(std::filesystem::exists(models().dir.file("x.safetensors")));
 }
 

@@ -11,7 +11,8 @@
 # WORK/qwen2-rt:   the plain decoder of the tests/data/hf-tiny/qwen2 fixture (hidden states, logits).
 # WORK/tied-rt:    the plain decoder of a tiny BF16 qwen3 synth (tied-hf), whose lm_head is the
 #   embedding table: bf16 rows for the embedding beside the lm_head's linear entry.
-# WORK/vision-rt:  a tiny Qwen3-VL loop model with its vision tower for two views, taking camera frames.
+# WORK/vision-rt:  a tiny Qwen3-VL loop model with its vision tower for two views, taking camera frames;
+#   vision-int8-rt the same optimized with --quantize int8 --quantize-tower.
 # WORK/starvla-rt: a tiny StarVLA LoopOFT run (tests/reference/make_starvla_run.py: L=3, N=8, f32
 #   .safetensors, stop threshold 0.2) converted and built with the model file's own assets: the
 #   tokenizer, 2 views of 224x224 frames, un-normalized actions (tests/codegen_starvla_test.cpp).
@@ -60,6 +61,9 @@ cat > vision-hf/preprocessor_config.json << 'EOF'
 EOF
 "$loopvla" convert vision-hf -o vision-loop.safetensors --anchor-layers 2 --loop-layers 1 --iterations 4 --image-grid 1x4x4,1x4x4 --seed 5 > /dev/null
 "$loopvla" build vision-loop.safetensors -o vision-rt --assets vision-hf --image-size 20x12 --views 2 --max-seq-len 64 > /dev/null
+# The same with int8 linears in the decoder and in the tower (--quantize-tower).
+"$loopvla" optimize vision-loop.safetensors -o vision-int8.safetensors --quantize int8 --quantize-tower > /dev/null
+"$loopvla" build vision-int8.safetensors -o vision-int8-rt --assets vision-hf --image-size 20x12 --views 2 --max-seq-len 64 > /dev/null
 
 # A StarVLA policy: its run, converted; built from the model file alone (assets and frame size in it).
 /usr/bin/python3 "$here/../reference/make_starvla_run.py" starvla --layers-per-block 3 --loops 8 --dtype f32 --format safetensors \
@@ -72,4 +76,4 @@ EOF
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I bundled-rt "$here/alloc_check.cpp" bundled-rt/build/libpolicy.a -o alloc_check
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I small-rt "$here/alloc_check.cpp" small-rt/build/libpolicy.a -o alloc_check_small
 "$cxx" -std=c++20 -O2 -Wall -Wextra -Werror -pthread -I vision-rt "$here/alloc_check.cpp" vision-rt/build/libpolicy.a -o alloc_check_vision
-echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt, tied-rt, vision-rt, starvla-rt and the alloc checks in $work"
+echo "built bundled-rt, bundled-int4-rt, small-rt, small-f32-rt, small-bf16-rt, qwen2-rt, tied-rt, vision-rt, vision-int8-rt, starvla-rt and the alloc checks in $work"
