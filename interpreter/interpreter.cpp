@@ -110,7 +110,10 @@ const Interpreter::RopeTables& Interpreter::vision_rope_tables(ValueId id) const
   const Node& n = graph_.node(id);
   const int64_t patches = n.type.dims[0], head_dim = n.type.dims[2];
   const std::vector<int64_t>& grids = attr_ints(n, "grids");
-  std::string key = std::to_string(head_dim) + " " + std::to_string(attr_int(n, "merge")) + " " + std::to_string(attr_float(n, "theta"));
+  const double theta = attr_float(n, "theta");
+  uint64_t theta_bits;
+  std::memcpy(&theta_bits, &theta, sizeof theta_bits);  // exact: to_string keeps 6 decimals
+  std::string key = std::to_string(head_dim) + " " + std::to_string(attr_int(n, "merge")) + " " + std::to_string(theta_bits);
   for (int64_t v : grids) key += " " + std::to_string(v);
   auto it = vision_rope_tables_.find(key);
   if (it != vision_rope_tables_.end()) return it->second;

@@ -149,7 +149,8 @@ void mul(const float* a, const float* b, float* y, int64_t n);
 // agree bit for bit): libm's expf is a call per element, which kept the MLP's activation scalar.
 void silu(const float* x, float* y, int64_t n);
 // x Phi(x), the erf form, as 0.5 x erfc(-x / sqrt 2) with the active path's exponential (within
-// a few float ulps, plus up to x^2 for negative x: e^(-x^2/2) carries x^2's rounding).
+// a few float ulps, plus up to x^2 for negative x: e^(-x^2/2) carries x^2's rounding; below x of
+// about -13, where the exponential's argument is clamped at -87, within 2e-38 absolute).
 void gelu(const float* x, float* y, int64_t n);
 // The tanh approximation, computed as x / (1 + e^-2u) (u the tanh's argument) with the same
 // exponential as silu (within a few float ulps; the vision tower's MLP activation).

@@ -16,6 +16,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import safetensors_np  # noqa: E402
 
 IMAGE_PAD, VISION_START, VISION_END = 151655, 151652, 151653
+SPECIAL_IDS = 151643  # Qwen's special tokens (the loop model's action / sufficiency placeholders among them) from here on
 
 
 def main():
@@ -31,8 +32,10 @@ def main():
     text = safetensors_np.read(a.text_inputs)[0]["input_ids"].astype(np.int64)
     tokens = a.side * a.side // (a.merge * a.merge)
     vision = ([VISION_START] + [IMAGE_PAD] * tokens + [VISION_END]) * a.views
-    if len(vision) + 1 > len(text):
-        sys.exit(f"image_step_inputs.py: {a.views} views of {tokens} tokens do not fit a {len(text)}-token prompt")
+    replaced = text[1:1 + len(vision)]
+    if len(vision) + 1 > len(text) or (replaced >= SPECIAL_IDS).any():
+        sys.exit(f"image_step_inputs.py: {a.views} views of {tokens} tokens do not fit the text before the "
+                 f"{len(text)}-token prompt's placeholders")
     ids = np.concatenate([text[:1], np.array(vision, np.int64), text[1 + len(vision):]])
     patches = a.views * a.side * a.side
     pixels = np.random.default_rng(7).uniform(-1, 1, (patches, 3 * a.temporal * a.patch * a.patch)).astype(np.float32)

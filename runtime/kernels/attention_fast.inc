@@ -121,8 +121,10 @@ void apply_mask(const AttentionMask& mask, int64_t t, int64_t kv_len, float scal
 // out_r[c] = inv_total_r * sum over keys j of p_r[j] v[j, c] for the block's R rows and the value
 // columns [c0, c0 + V * kLanes): each output the chain of fused multiply-adds over j in order from
 // 0 to the block's longest prefix (p = 0 for masked keys and past a row's own prefix: softmax_row
-// wrote those zeros, as PyTorch's P V adds them), then one multiply. No test or select per p:
-// each is one broadcast load (with them, five instructions: at head_dim 64 the FMAs' equal).
+// wrote those zeros, as PyTorch's P V adds them: a non-finite value row at a masked key makes the
+// output NaN there as it does in PyTorch, where the reference skips it), then one multiply. No
+// test or select per p: each is one broadcast load (with them, five instructions: at head_dim 64
+// the FMAs' equal).
 template <int R, int V>
 void value_tile(const QueryBlock& b, const float* v, int64_t v_stride, int64_t c0, const float* inv_total, float* const* out) {
   Vec acc[R][V] = {};

@@ -55,7 +55,8 @@ void layer_norm(const float* x, int64_t rows, int64_t dim, const float* gamma, c
     const float* xr = x + r * dim;
     const double mean = sum_of(xr, dim, [](float v) { return static_cast<double>(v); }) / static_cast<double>(dim);
     const double var = sum_of(xr, dim, [mean](float v) { return (v - mean) * (v - mean); }) / static_cast<double>(dim);
-    // The normalization in float (the statistics in double): one vectorizable pass.
+    // The normalization in float (the statistics in double), as PyTorch's float LayerNorm: one
+    // vectorizable pass (x - mean loses digits only where |mean| dwarfs the row's spread).
     const float mean_f = static_cast<float>(mean), inv = static_cast<float>(1.0 / std::sqrt(var + eps));
     float* yr = y + r * dim;
     for (int64_t i = 0; i < dim; ++i) yr[i] = (xr[i] - mean_f) * inv * gamma[i] + beta[i];
