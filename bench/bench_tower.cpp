@@ -1,8 +1,8 @@
 // In-process timing of the Qwen3-VL vision tower (the interpreter), without the load: a model
 // directory run on an inputs file with images (pixel_values, image_grid_thw, input_ids) and on a
 // text-only inputs file of the same length; each timed after one warm-up, medians. The tower's
-// time is the difference (the decoder does the same work in both). Prints one JSON line. bf16:
-// the graph computes in bf16 as `optimize --precision bf16` makes it (the cast_bf16 pass: every
+// time is the difference (the decoder does the same work in both). Prints one JSON line. The
+// graph gets optimize's default passes; bf16: also cast_bf16, as `optimize --precision bf16` (every
 // BF16 linear weight, the tower's included, runs the bf16 GEMM).
 //   bench_tower MODEL_DIR IMAGES.safetensors TEXT.safetensors [RUNS] [THREADS] [f32|bf16]
 #include <algorithm>

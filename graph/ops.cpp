@@ -1,6 +1,7 @@
 #include "graph/ops.h"
 
 #include <array>
+#include <cstring>
 #include <optional>
 #include <string>
 
@@ -175,6 +176,15 @@ std::string attribute_problem(const Node& node) {
     if (spec.required && !node.attrs.count(std::string(spec.name))) return "lacks attribute '" + std::string(spec.name) + "'";
   }
   return "";
+}
+
+std::string vision_rope_table_key(const Node& n) {
+  const double theta = attr_float(n, "theta");
+  uint64_t theta_bits;
+  std::memcpy(&theta_bits, &theta, sizeof theta_bits);  // exact: to_string keeps 6 decimals
+  std::string key = "d" + std::to_string(n.type.dims[2]) + ".m" + std::to_string(attr_int(n, "merge")) + ".t" + std::to_string(theta_bits);
+  for (int64_t v : attr_ints(n, "grids")) key += "." + std::to_string(v);
+  return key;
 }
 
 }  // namespace loopvla

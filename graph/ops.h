@@ -52,4 +52,8 @@ const OpInfo& op_info(OpKind kind);
 // not declare, one it requires that is missing, or one of the wrong type (ints pass for floats).
 std::string attribute_problem(const Node& node);
 
+// What fixes a vision_rope node's cos / sin tables (head_dim, merge, theta exactly, grids), as a
+// key: nodes with equal keys share one table (fold_vision_constants, the interpreter's cache).
+std::string vision_rope_table_key(const Node& node);
+
 }  // namespace loopvla

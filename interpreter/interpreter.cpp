@@ -59,20 +59,18 @@ bool bf16_precision(const Graph& g) {
 }  // namespace
 
 Interpreter::Interpreter(const Graph& graph, int threads)
-    : graph_(graph), pool_(std::make_unique<ThreadPool>(threads > 0 ? threads : ThreadPool::default_threads())), pool_lock_(std::make_unique<std::mutex>()) {
-  // The BF16 weights of linears packed from their bits (bf16 compute: for the bf16 GEMM; f32: for
-  // the f32 GEMM, widened as loaded); BF16 weights used by nothing else but embeddings are never
-  // converted to f32 (a BF16 checkpoint is held at its own size).
-  if (bf16_precision(graph)) {
-    pack_bf16_linear_weights(graph.top());
-  } else {
-    pack_bf16_value_weights();
-  }
+    : graph_(graph),
+      bf16_compute_(bf16_precision(graph)),
+      pool_(std::make_unique<ThreadPool>(threads > 0 ? threads : ThreadPool::default_threads())),
+      pool_lock_(std::make_unique<std::mutex>()) {
+  // The BF16 weights of linears packed from their bits; BF16 weights used by nothing else but
+  // embeddings are never converted to f32 (a BF16 checkpoint is held at its own size).
+  pack_bf16_weights();
   std::set<std::string> needs_f32;
   for_each_operand(graph, graph.top(), [&](const Node& user, size_t index, ValueId op) {
     const Node& w = graph.node(op);
     if (w.kind != OpKind::kWeight) return;
-    const bool packed = index == 1 && is_projection(user) && (packed_bf16_.count(op) || packed_bf16_values_.count(op));
+    const bool packed = index == 1 && is_projection(user) && packed_bf16_.count(op);
     const bool gathered = index == 0 && user.kind == OpKind::kEmbed && graph.find_weight(attr_string(w, "name"))->dtype == DType::kBF16;
     if (!packed && !gathered) needs_f32.insert(attr_string(w, "name"));
   });
@@ -108,18 +106,13 @@ const float* Interpreter::constant_floats(ValueId id) const {
 
 const Interpreter::RopeTables& Interpreter::vision_rope_tables(ValueId id) const {
   const Node& n = graph_.node(id);
-  const int64_t patches = n.type.dims[0], head_dim = n.type.dims[2];
-  const std::vector<int64_t>& grids = attr_ints(n, "grids");
-  const double theta = attr_float(n, "theta");
-  uint64_t theta_bits;
-  std::memcpy(&theta_bits, &theta, sizeof theta_bits);  // exact: to_string keeps 6 decimals
-  std::string key = std::to_string(head_dim) + " " + std::to_string(attr_int(n, "merge")) + " " + std::to_string(theta_bits);
-  for (int64_t v : grids) key += " " + std::to_string(v);
+  const std::string key = vision_rope_table_key(n);
   auto it = vision_rope_tables_.find(key);
   if (it != vision_rope_tables_.end()) return it->second;
+  const int64_t patches = n.type.dims[0], head_dim = n.type.dims[2];
   const size_t count = static_cast<size_t>(patches * head_dim / 2);
   RopeTables t{std::vector<float>(count), std::vector<float>(count)};
-  kernels::vision_rope_tables(head_dim, grids, attr_int(n, "merge"), attr_float(n, "theta"), t.cos.data(), t.sin.data());
+  kernels::vision_rope_tables(head_dim, attr_ints(n, "grids"), attr_int(n, "merge"), attr_float(n, "theta"), t.cos.data(), t.sin.data());
   return vision_rope_tables_.emplace(key, std::move(t)).first->second;
 }
 
@@ -130,7 +123,7 @@ void Interpreter::pack_linear_weights() {
     const int weight_operand = op_info(n.kind).weight_operand;
     if (weight_operand < 0) return;
     const ValueId w = n.operands[static_cast<size_t>(weight_operand)];
-    if (packed_bf16_.count(w) || packed_bf16_values_.count(w)) return;
+    if (packed_bf16_.count(w)) return;
     if (graph_.node(w).kind == OpKind::kDequantize) return pack_quantized_linear(w);
     const float* plain = constant_floats(w);
     if (plain == nullptr || packed_.count(w)) return;
@@ -158,33 +151,18 @@ void Interpreter::pack_quantized_linear(ValueId id) {
   kernels::pack_quantized_linear(bytes, scale.data(), rows, cols, q.bits, q.group, q.codes.data(), q.scales.data());
 }
 
-// Precision bf16: the BF16 weight constants of linears, packed from their bits (no f32 copy), read
-// from the file in parallel on the pool.
-void Interpreter::pack_bf16_linear_weights(const std::vector<ValueId>& block) {
-  for (ValueId id : block) {
-    const Node& n = graph_.node(id);
-    if (n.region) pack_bf16_linear_weights(n.region->nodes);
-    if (!is_projection(n)) continue;
-    const ValueId w = n.operands[1];
-    const Node& weight = graph_.node(w);
-    if (weight.kind != OpKind::kWeight || packed_bf16_.count(w)) continue;
-    const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
-    if (ref.dtype != DType::kBF16) continue;
-    packed_bf16_.emplace(w, pack_bf16_weight(ref, pool_.get()));
-  }
-}
-
-// Precision f32: every BF16 weight constant a projection multiplies by, packed once as bf16 pairs
-// for the f32 GEMM to widen (read from the file, in parallel on the pool).
-void Interpreter::pack_bf16_value_weights() {
+// Every BF16 weight constant a projection multiplies by, packed once from its bits (no f32 copy)
+// as bf16 pairs, read from the file in parallel on the pool: the bf16 GEMM's operand in bf16
+// compute, widened by the f32 GEMM as it loads them in f32 compute.
+void Interpreter::pack_bf16_weights() {
   for_each_node(graph_, [&](ValueId id) {
     const Node& n = graph_.node(id);
     if (!is_projection(n)) return;
     const ValueId w = n.operands[1];
     const Node& weight = graph_.node(w);
-    if (weight.kind != OpKind::kWeight || packed_bf16_values_.count(w)) return;
+    if (weight.kind != OpKind::kWeight || packed_bf16_.count(w)) return;
     const WeightRef& ref = *graph_.find_weight(attr_string(weight, "name"));
-    if (ref.dtype == DType::kBF16) packed_bf16_values_.emplace(w, pack_bf16_weight(ref, pool_.get()));
+    if (ref.dtype == DType::kBF16) packed_bf16_.emplace(w, pack_bf16_weight(ref, pool_.get()));
   });
 }
 
@@ -256,12 +234,7 @@ class Execution {
   kernels::LinearWeights linear_weights(ValueId id) {
     if (const auto it = in_.packed_bf16_.find(id); it != in_.packed_bf16_.end()) {
       kernels::LinearWeights w;
-      w.bf16 = it->second.data();
-      return w;
-    }
-    if (const auto it = in_.packed_bf16_values_.find(id); it != in_.packed_bf16_values_.end()) {
-      kernels::LinearWeights w;
-      w.packed_bf16_values = it->second.data();
+      (in_.bf16_compute_ ? w.bf16 : w.packed_bf16_values) = it->second.data();
       return w;
     }
     if (const auto it = in_.packed_.find(id); it != in_.packed_.end()) return {floats(id), it->second.data()};

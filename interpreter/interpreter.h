@@ -56,6 +56,7 @@ class Interpreter {
     const float* data = nullptr;
   };
   const Graph& graph_;
+  bool bf16_compute_;  // the graph's `precision` attribute is "bf16"
   std::unique_ptr<ThreadPool> pool_;
   std::unique_ptr<std::mutex> pool_lock_;  // runs share the pool one at a time
   std::map<std::string, Weight> weights_;
@@ -70,8 +71,9 @@ class Interpreter {
   mutable std::map<std::string, RopeTables> vision_rope_tables_;
   const RopeTables& vision_rope_tables(ValueId id) const;
   std::map<ValueId, std::vector<float>> packed_;  // linear weights in kernels::pack_linear_weights layout
-  std::map<ValueId, PackedBuffer> packed_bf16_;  // precision bf16: BF16 linear weights, pack_bf16_linear_weights layout
-  std::map<ValueId, PackedBuffer> packed_bf16_values_;  // precision f32: BF16 linear weights (the same layout), read by the f32 GEMM
+  // BF16 linear weights in pack_bf16_linear_weights' layout: the bf16 GEMM's operand when
+  // bf16_compute_ (the graph's precision), else widened by the f32 GEMM.
+  std::map<ValueId, PackedBuffer> packed_bf16_;
   // Quantized linear weights kept quantized (kernels::pack_quantized_linear), run on the int8 GEMM.
   struct QuantizedLinear {
     std::vector<uint8_t> codes;
@@ -86,8 +88,7 @@ class Interpreter {
 
   const float* constant_floats(ValueId id) const;  // null for computed values
   void pack_linear_weights();
-  void pack_bf16_linear_weights(const std::vector<ValueId>& block);
-  void pack_bf16_value_weights();
+  void pack_bf16_weights();
   void pack_quantized_linear(ValueId id);
 
   friend class Execution;

@@ -11,6 +11,7 @@
 #include <memory>
 
 #include "graph/constants.h"
+#include "graph/ops.h"
 #include "graph/rewrite.h"
 #include "interpreter/kernel_params.h"
 #include "passes/passes.h"
@@ -73,12 +74,11 @@ void fold_vision_constants(Graph& g) {
     } else if (g.node(id).kind == OpKind::kVisionRope && g.node(id).operands.size() == 1) {
       const Attributes attrs = g.node(id).attrs;
       const int64_t head_dim = g.node(id).type.dims[2], patches = g.node(id).type.dims[0];
+      const std::string key = vision_rope_table_key(g.node(id));
       Node n;  // the attributes alone, for attr_* lookups
       n.attrs = attrs;
       n.name = g.node(id).name;
       const std::vector<int64_t> grids = attr_ints(n, "grids");
-      std::string key = "d" + std::to_string(head_dim) + ".m" + std::to_string(attr_int(n, "merge")) + ".t" + std::to_string(attr_float(n, "theta"));
-      for (int64_t v : grids) key += "." + std::to_string(v);
       if (!rope_tables.count(key)) {
         auto cos_t = std::make_shared<std::vector<float>>(static_cast<size_t>(patches * head_dim / 2));
         auto sin_t = std::make_shared<std::vector<float>>(cos_t->size());

@@ -31,12 +31,10 @@ std::vector<int64_t> vision_frame_lengths(std::span<const int64_t> grids);
 void vision_pos_embed(const float* table, int64_t side, int64_t dim, std::span<const int64_t> grids, int64_t merge, float* out);
 
 // Rotate-half RoPE over x[patches, heads, head_dim]: pair i < head_dim/4 turns by row * f_i, pair
-// head_dim/4 + i by col * f_i, f_i = theta^(-4i/head_dim) (angles in f32 as transformers).
-void vision_rope(const float* x, int64_t heads, int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* out);
-
-// vision_rope in two halves, so the angles can be folded into constants when the grids are known
-// (codegen): cos and sin [patches, head_dim/2] of every patch's angles, then the rotation that
-// reads them. vision_rope is exactly these two calls.
+// head_dim/4 + i by col * f_i, f_i = theta^(-4i/head_dim) (angles in f32 as transformers). In two
+// halves, since the tables depend on the grids alone (folded into constants by codegen, computed
+// once by the interpreter): cos and sin [patches, head_dim/2] of every patch's angles, then the
+// rotation that reads them.
 void vision_rope_tables(int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* cos, float* sin);
 void vision_rope_apply(const float* x, int64_t patches, int64_t heads, int64_t head_dim, const float* cos, const float* sin, float* out);
 

@@ -215,8 +215,9 @@ TEST(KernelsIsa, GeluTanhIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {
 }
 
 // gelu (erf form) through erfc's fit: its 1.2e-7 fractional error (2 ulps), the exponential's few,
-// and for negative x the rounding of z = -x / sqrt 2 (and, without FMA, of z^2) in the exponent
-// -z^2, which e^(-z^2) turns into up to z^2 ulps of the tiny result: within 16 + x^2 ulps (the
+// and for negative x the exponent -z^2 + P(t) carried into e^(...): z = -x / sqrt 2's rounding
+// moves z^2 by z^2 eps (x^2 / 2 ulps of the result), the exponent's own rounding to float adds up
+// to half an ulp of z^2 (x^2 / 4), and without FMA so does z^2's: within 16 + x^2 ulps (the
 // inputs stay above -13; below, the clamped exponential leaves values under 2e-38, which the
 // helper's 1e-36 absolute slack covers at the -30 and -100 edges).
 TEST(KernelsIsa, GeluIsCloseToDoublePrecisionAndTheSameBitsOnEveryFmaPath) {

@@ -68,7 +68,9 @@ TEST(VisionKernels, RopeTurnsRowPairsByRowAndColumnPairsByColumn) {
   std::vector<float> x(4 * hd, 0.0f), y(4 * hd);
   for (int64_t p = 0; p < 4; ++p)
     for (int64_t i = 0; i < hd / 2; ++i) x[p * hd + i] = 1.0f;  // first halves 1, second halves 0
-  kernels::vision_rope(x.data(), 1, hd, grid, 2, 10000.0, y.data());
+  std::vector<float> cos(4 * hd / 2), sin(cos.size());
+  kernels::vision_rope_tables(hd, grid, 2, 10000.0, cos.data(), sin.data());
+  kernels::vision_rope_apply(x.data(), 4, 1, hd, cos.data(), sin.data(), y.data());
   const auto coords = kernels::vision_patch_coords(grid, 2);
   for (size_t p = 0; p < 4; ++p) {
     for (int64_t i = 0; i < hd / 2; ++i) {

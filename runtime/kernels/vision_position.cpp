@@ -95,12 +95,4 @@ void vision_rope_apply(const float* x, int64_t patches, int64_t heads, int64_t h
   }
 }
 
-void vision_rope(const float* x, int64_t heads, int64_t head_dim, std::span<const int64_t> grids, int64_t merge, double theta, float* out) {
-  int64_t patches = 0;
-  for (size_t g = 0; g + 2 < grids.size(); g += 3) patches += grids[g] * grids[g + 1] * grids[g + 2];
-  std::vector<float> cos(static_cast<size_t>(patches * head_dim / 2)), sin(cos.size());
-  vision_rope_tables(head_dim, grids, merge, theta, cos.data(), sin.data());
-  vision_rope_apply(x, patches, heads, head_dim, cos.data(), sin.data(), out);
-}
-
 }  // namespace loopvla::kernels
